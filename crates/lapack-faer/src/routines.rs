@@ -458,7 +458,7 @@ pub unsafe extern "C" fn dpotrf_(
                 return index as i32 + 1
             }
         };
-        if let Some(bad) = (0..n).find(|&i| !(l[(i, i)] > 0.0)) {
+        if let Some(bad) = (0..n).find(|&i| l[(i, i)].is_nan() || l[(i, i)] <= 0.0) {
             return bad as i32 + 1;
         }
         let mut am = view_mut(a, n, n, dim(lda));

@@ -132,14 +132,14 @@ fn dgemm_all_transposes_and_leading_dimensions() {
         } else {
             Stored::random(&mut rng, k, m, k + 3)
         };
-        let b = if tb.to_ascii_uppercase() == b'N' {
+        let b = if tb.eq_ignore_ascii_case(&b'N') {
             Stored::random(&mut rng, k, n, k + 1)
         } else {
             Stored::random(&mut rng, n, k, n + 2)
         };
         let mut c = Stored::random(&mut rng, m, n, m + 1);
         let opa = if ta == b'N' { a.dense() } else { a.t() };
-        let opb = if tb.to_ascii_uppercase() == b'N' {
+        let opb = if tb.eq_ignore_ascii_case(&b'N') {
             b.dense()
         } else {
             b.t()

@@ -1,0 +1,401 @@
+//! The problem a user builds: variables, constraints, objective, settings.
+
+use crate::compile::compile;
+use crate::expr::{Expr, LinForm};
+use crate::solution::{solve_compiled, Solution};
+use crate::LmiError;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+static NEXT_PROBLEM_ID: AtomicUsize = AtomicUsize::new(1);
+
+/// Shape class of a matrix variable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum VarKind {
+    /// Symmetric `n × n`: `n(n+1)/2` scalars.
+    Symmetric,
+    /// Full `rows × cols`: `rows·cols` scalars.
+    Full,
+}
+
+/// A matrix decision variable of one [`Problem`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Var {
+    problem: usize,
+    /// Name given by the caller (used in reports).
+    pub name: String,
+    /// Shape class.
+    pub kind: VarKind,
+    /// Rows.
+    pub rows: usize,
+    /// Columns.
+    pub cols: usize,
+    offset: usize,
+}
+
+impl Var {
+    /// Number of scalar unknowns.
+    pub fn len(&self) -> usize {
+        match self.kind {
+            VarKind::Symmetric => self.rows * (self.rows + 1) / 2,
+            VarKind::Full => self.rows * self.cols,
+        }
+    }
+
+    /// Always false: variables have at least one scalar.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Index into the decision vector of entry `(i, j)`.
+    fn index(&self, i: usize, j: usize) -> usize {
+        match self.kind {
+            VarKind::Symmetric => {
+                let (r, c) = (i.min(j), i.max(j));
+                self.offset + c * (c + 1) / 2 + r
+            }
+            VarKind::Full => self.offset + i * self.cols + j,
+        }
+    }
+
+    /// The variable as an affine expression.
+    pub fn expr(&self) -> Expr {
+        let entries = (0..self.rows * self.cols)
+            .map(|idx| LinForm {
+                constant: 0.0,
+                terms: vec![(self.index(idx / self.cols, idx % self.cols), 1.0)],
+            })
+            .collect();
+        Expr::from_entries(self.rows, self.cols, entries)
+    }
+
+    /// Value of the variable in the decision vector `x`.
+    pub fn value_in(&self, x: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_fn(self.rows, self.cols, |i, j| x[self.index(i, j)])
+    }
+}
+
+/// What a constraint asks of its expression `F`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ConstraintKind {
+    /// `F ≺ 0`, imposed as `F ⪯ −margin·I` (strict LMI with an explicit margin).
+    NegativeDefinite { margin: f64 },
+    /// `F ≻ 0`, imposed as `F ⪰ margin·I`.
+    PositiveDefinite { margin: f64 },
+    /// `F ⪯ 0`.
+    NegativeSemidefinite,
+    /// `F = 0` entrywise (any shape).
+    Equal,
+    /// Scalar `F ≤ bound`.
+    ScalarAtMost { bound: f64 },
+    /// Scalar `F ≥ bound`.
+    ScalarAtLeast { bound: f64 },
+}
+
+/// One named constraint.
+#[derive(Clone, Debug)]
+pub struct Constraint {
+    /// Caller's name, e.g. "observer LMI (i=2, j=1)".
+    pub name: String,
+    /// What is asked.
+    pub kind: ConstraintKind,
+    /// The expression `F` as the caller wrote it.
+    pub expr: Expr,
+}
+
+/// Linear objective.
+#[derive(Clone, Debug)]
+pub enum Objective {
+    /// Find any feasible point.
+    Feasibility,
+    /// Minimise a scalar expression.
+    Minimize(Expr),
+    /// Maximise a scalar expression.
+    Maximize(Expr),
+}
+
+/// Solver settings; every field has a documented default.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Settings {
+    /// Maximum interior-point iterations (default 200).
+    pub max_iter: u32,
+    /// Absolute duality-gap tolerance (default 1e-8).
+    pub tol_gap_abs: f64,
+    /// Relative duality-gap tolerance (default 1e-8).
+    pub tol_gap_rel: f64,
+    /// Feasibility tolerance (default 1e-8).
+    pub tol_feas: f64,
+    /// Time limit in seconds (default: none).
+    pub time_limit: Option<f64>,
+    /// Print Clarabel's iteration log (default false).
+    pub verbose: bool,
+    /// Relative tolerance of the f64 re-check for non-strict constraints (default 1e-7).
+    pub check_tolerance: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            max_iter: 200,
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-8,
+            tol_feas: 1e-8,
+            time_limit: None,
+            verbose: false,
+            check_tolerance: 1e-7,
+        }
+    }
+}
+
+/// An LMI problem under construction.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    id: usize,
+    vars: Vec<Var>,
+    n_scalars: usize,
+    constraints: Vec<Constraint>,
+    objective: Objective,
+    /// Solver settings.
+    pub settings: Settings,
+}
+
+impl Default for Problem {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Problem {
+    /// An empty feasibility problem with default settings.
+    pub fn new() -> Self {
+        Self {
+            id: NEXT_PROBLEM_ID.fetch_add(1, Ordering::Relaxed),
+            vars: Vec::new(),
+            n_scalars: 0,
+            constraints: Vec::new(),
+            objective: Objective::Feasibility,
+            settings: Settings::default(),
+        }
+    }
+
+    fn add_var(&mut self, name: &str, kind: VarKind, rows: usize, cols: usize) -> Var {
+        let v = Var {
+            problem: self.id,
+            name: name.to_string(),
+            kind,
+            rows,
+            cols,
+            offset: self.n_scalars,
+        };
+        self.n_scalars += v.len();
+        self.vars.push(v.clone());
+        v
+    }
+
+    /// A symmetric `n × n` variable.
+    pub fn symmetric(&mut self, name: &str, n: usize) -> Var {
+        self.add_var(name, VarKind::Symmetric, n, n)
+    }
+
+    /// A full `rows × cols` variable.
+    pub fn full(&mut self, name: &str, rows: usize, cols: usize) -> Var {
+        self.add_var(name, VarKind::Full, rows, cols)
+    }
+
+    /// A scalar variable (1×1).
+    pub fn scalar(&mut self, name: &str) -> Var {
+        self.add_var(name, VarKind::Full, 1, 1)
+    }
+
+    /// The variables in creation order.
+    pub fn vars(&self) -> &[Var] {
+        &self.vars
+    }
+
+    /// Number of scalar unknowns.
+    pub fn n_scalars(&self) -> usize {
+        self.n_scalars
+    }
+
+    /// The constraints in insertion order.
+    pub fn constraints(&self) -> &[Constraint] {
+        &self.constraints
+    }
+
+    /// The objective.
+    pub fn objective(&self) -> &Objective {
+        &self.objective
+    }
+
+    fn check_expr(&self, expr: &Expr, context: &str) -> Result<(), LmiError> {
+        if !expr.is_finite() {
+            return Err(LmiError::NonFinite {
+                context: context.to_string(),
+            });
+        }
+        if expr.max_var_index().is_some_and(|k| k >= self.n_scalars) {
+            return Err(LmiError::ForeignVariable {
+                context: context.to_string(),
+            });
+        }
+        Ok(())
+    }
+
+    fn push(&mut self, name: &str, kind: ConstraintKind, expr: Expr) -> Result<(), LmiError> {
+        self.check_expr(&expr, &format!("constraint '{name}'"))?;
+        let square = !matches!(kind, ConstraintKind::Equal);
+        let scalar = matches!(
+            kind,
+            ConstraintKind::ScalarAtMost { .. } | ConstraintKind::ScalarAtLeast { .. }
+        );
+        if scalar && expr.shape() != (1, 1) {
+            return Err(LmiError::NotScalar {
+                context: format!("constraint '{name}'"),
+                rows: expr.rows(),
+                cols: expr.cols(),
+            });
+        }
+        if square && expr.rows() != expr.cols() {
+            return Err(LmiError::NotSquare {
+                constraint: name.to_string(),
+                rows: expr.rows(),
+                cols: expr.cols(),
+            });
+        }
+        match kind {
+            ConstraintKind::NegativeDefinite { margin }
+            | ConstraintKind::PositiveDefinite { margin }
+                if !(margin.is_finite() && margin >= 0.0) =>
+            {
+                return Err(LmiError::Setting(format!(
+                    "constraint '{name}': margin must be finite and ≥ 0, got {margin}"
+                )));
+            }
+            ConstraintKind::ScalarAtMost { bound } | ConstraintKind::ScalarAtLeast { bound }
+                if !bound.is_finite() =>
+            {
+                return Err(LmiError::NonFinite {
+                    context: format!("constraint '{name}' bound"),
+                });
+            }
+            _ => {}
+        }
+        if matches!(
+            kind,
+            ConstraintKind::NegativeDefinite { .. }
+                | ConstraintKind::PositiveDefinite { .. }
+                | ConstraintKind::NegativeSemidefinite
+        ) {
+            check_symmetric(&expr, name)?;
+        }
+        self.constraints.push(Constraint {
+            name: name.to_string(),
+            kind,
+            expr,
+        });
+        Ok(())
+    }
+
+    /// `expr ≺ 0`, imposed as `expr ⪯ −margin·I`.
+    pub fn negative_definite(
+        &mut self,
+        name: &str,
+        expr: Expr,
+        margin: f64,
+    ) -> Result<(), LmiError> {
+        self.push(name, ConstraintKind::NegativeDefinite { margin }, expr)
+    }
+
+    /// `expr ≻ 0`, imposed as `expr ⪰ margin·I`.
+    pub fn positive_definite(
+        &mut self,
+        name: &str,
+        expr: Expr,
+        margin: f64,
+    ) -> Result<(), LmiError> {
+        self.push(name, ConstraintKind::PositiveDefinite { margin }, expr)
+    }
+
+    /// `expr ⪯ 0`.
+    pub fn negative_semidefinite(&mut self, name: &str, expr: Expr) -> Result<(), LmiError> {
+        self.push(name, ConstraintKind::NegativeSemidefinite, expr)
+    }
+
+    /// `lhs = rhs` entrywise.
+    pub fn equal(&mut self, name: &str, lhs: &Expr, rhs: &Expr) -> Result<(), LmiError> {
+        let diff = lhs.sub(rhs)?;
+        self.push(name, ConstraintKind::Equal, diff)
+    }
+
+    /// Scalar `expr ≤ bound`.
+    pub fn at_most(&mut self, name: &str, expr: Expr, bound: f64) -> Result<(), LmiError> {
+        self.push(name, ConstraintKind::ScalarAtMost { bound }, expr)
+    }
+
+    /// Scalar `expr ≥ bound`.
+    pub fn at_least(&mut self, name: &str, expr: Expr, bound: f64) -> Result<(), LmiError> {
+        self.push(name, ConstraintKind::ScalarAtLeast { bound }, expr)
+    }
+
+    /// Minimise the scalar `expr`.
+    pub fn minimize(&mut self, expr: Expr) -> Result<(), LmiError> {
+        self.set_objective(expr, true)
+    }
+
+    /// Maximise the scalar `expr`.
+    pub fn maximize(&mut self, expr: Expr) -> Result<(), LmiError> {
+        self.set_objective(expr, false)
+    }
+
+    fn set_objective(&mut self, expr: Expr, minimize: bool) -> Result<(), LmiError> {
+        if expr.shape() != (1, 1) {
+            return Err(LmiError::NotScalar {
+                context: "objective".into(),
+                rows: expr.rows(),
+                cols: expr.cols(),
+            });
+        }
+        self.check_expr(&expr, "objective")?;
+        self.objective = if minimize {
+            Objective::Minimize(expr)
+        } else {
+            Objective::Maximize(expr)
+        };
+        Ok(())
+    }
+
+    /// Compiles to Clarabel's form without solving (for inspection and benchmarks).
+    pub fn compile(&self) -> Result<crate::CompiledProblem, LmiError> {
+        compile(self)
+    }
+
+    /// Compiles to Clarabel's form, solves, and re-checks every constraint in f64.
+    /// `Err` only for modelling or set-up failures; infeasibility is a [`crate::Status`].
+    pub fn solve(&self) -> Result<Solution, LmiError> {
+        let started = std::time::Instant::now();
+        let compiled = compile(self)?;
+        solve_compiled(self, &compiled, started.elapsed().as_secs_f64())
+    }
+}
+
+/// Rejects an expression that is not symmetric in every realisation of the variables.
+fn check_symmetric(expr: &Expr, name: &str) -> Result<(), LmiError> {
+    let n = expr.rows();
+    for i in 0..n {
+        for j in i + 1..n {
+            let (a, b) = (expr.entry(i, j), expr.entry(j, i));
+            let mismatch = a.max_abs_diff(b);
+            let scale = a.scale().max(b.scale()).max(1.0);
+            if mismatch > 1e-9 * scale {
+                return Err(LmiError::Asymmetric {
+                    constraint: name.to_string(),
+                    row: i,
+                    col: j,
+                    mismatch,
+                });
+            }
+        }
+    }
+    Ok(())
+}
