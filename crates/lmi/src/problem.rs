@@ -120,11 +120,12 @@ pub enum Objective {
 pub struct Settings {
     /// Maximum interior-point iterations (default 200).
     pub max_iter: u32,
-    /// Absolute duality-gap tolerance (default 1e-8).
+    /// Absolute duality-gap tolerance (default 1e-9).
     pub tol_gap_abs: f64,
-    /// Relative duality-gap tolerance (default 1e-8).
+    /// Relative duality-gap tolerance (default 1e-9).
     pub tol_gap_rel: f64,
-    /// Feasibility tolerance (default 1e-8).
+    /// Feasibility tolerance (default 1e-9). Strict-LMI margins should be well above it, or
+    /// the f64 re-check may find the returned point outside the strict set.
     pub tol_feas: f64,
     /// Time limit in seconds (default: none).
     pub time_limit: Option<f64>,
@@ -138,9 +139,9 @@ impl Default for Settings {
     fn default() -> Self {
         Self {
             max_iter: 200,
-            tol_gap_abs: 1e-8,
-            tol_gap_rel: 1e-8,
-            tol_feas: 1e-8,
+            tol_gap_abs: 1e-9,
+            tol_gap_rel: 1e-9,
+            tol_feas: 1e-9,
             time_limit: None,
             verbose: false,
             check_tolerance: 1e-7,
