@@ -1,5 +1,24 @@
 //! Takagi–Sugeno fuzzy models (METHOD.md §1): membership functions, normalised rule weights,
 //! vertex systems `(A_i, B_i; C, B_d, D_f)`, and fitting of memberships with linear
-//! consequents by Levenberg–Marquardt plus least squares.
+//! consequents by Levenberg–Marquardt plus least squares (METHOD.md §7).
+//!
+//! This crate knows nothing of LMIs and nothing of vehicles.
 
+mod error;
+pub mod fit;
 pub mod linalg;
+pub mod membership;
+mod model;
+pub mod rows;
+
+pub use error::TsError;
+pub use membership::{Membership, RuleBase};
+pub use model::TsModel;
+
+/// A premise map `ξ = φ(x, u)` of a plant: the scalar the memberships are evaluated at.
+/// Implemented by plant crates (the vehicle: `|α_f(x, δ)|`); evaluated with the true state by the
+/// plant and with the estimate by the observer.
+pub trait PremiseMap {
+    /// `ξ` for state `x` and total input `u` (both in the model's units).
+    fn premise(&self, x: &[f64], u: &[f64]) -> f64;
+}

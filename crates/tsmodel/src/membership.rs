@@ -1,0 +1,292 @@
+//! Membership functions and normalised rule weights (paper (7), (12)).
+
+use crate::TsError;
+use serde::{Deserialize, Serialize};
+
+/// One membership function of a scalar premise `x`. A closed set, so an enum.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Membership {
+    /// Generalised bell `Δ(x) = 1 / (1 + |(x − c)/a|^{2|b|})` (paper (7) read as MATLAB's gbellmf).
+    GeneralizedBell { a: f64, b: f64, c: f64 },
+    /// Triangle with feet `a`, `c` and peak `b` (`a ≤ b ≤ c`).
+    Triangular { a: f64, b: f64, c: f64 },
+    /// Trapezoid with feet `a`, `d` and shoulders `b`, `c` (`a ≤ b ≤ c ≤ d`).
+    Trapezoidal { a: f64, b: f64, c: f64, d: f64 },
+    /// Sector-nonlinearity weight on `[lo, hi]`: `(hi − x)/(hi − lo)` for the lower sector
+    /// (`upper = false`) and `(x − lo)/(hi − lo)` for the upper one; clamped to [0, 1].
+    Sector { lo: f64, hi: f64, upper: bool },
+}
+
+impl Membership {
+    /// Unnormalised grade `Δ(x)` in [0, 1].
+    #[inline]
+    pub fn grade(&self, x: f64) -> f64 {
+        match *self {
+            Membership::GeneralizedBell { a, b, c } => {
+                1.0 / (1.0 + ((x - c) / a).abs().powf(2.0 * b.abs()))
+            }
+            Membership::Triangular { a, b, c } => {
+                if x <= a || x >= c {
+                    if x == b {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                } else if x <= b {
+                    (x - a) / (b - a)
+                } else {
+                    (c - x) / (c - b)
+                }
+            }
+            Membership::Trapezoidal { a, b, c, d } => {
+                if x < a || x > d {
+                    0.0
+                } else if x < b {
+                    (x - a) / (b - a)
+                } else if x <= c {
+                    1.0
+                } else {
+                    (d - x) / (d - c)
+                }
+            }
+            Membership::Sector { lo, hi, upper } => {
+                let t = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
+                if upper {
+                    t
+                } else {
+                    1.0 - t
+                }
+            }
+        }
+    }
+
+    /// Rejects parameters that make the function undefined (zero width, unordered corners,
+    /// non-finite numbers).
+    pub fn validate(&self, what: &str) -> Result<(), TsError> {
+        let bad = |why: &str| {
+            Err(TsError::Membership {
+                what: what.to_string(),
+                why: why.to_string(),
+            })
+        };
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        match *self {
+            Membership::GeneralizedBell { a, b, c } => {
+                if !finite(&[a, b, c]) {
+                    return bad("non-finite parameter");
+                }
+                if a == 0.0 {
+                    return bad("width a must be non-zero");
+                }
+                if b == 0.0 {
+                    return bad("slope b must be non-zero");
+                }
+            }
+            Membership::Triangular { a, b, c } => {
+                if !finite(&[a, b, c]) {
+                    return bad("non-finite parameter");
+                }
+                if !(a <= b && b <= c && a < c) {
+                    return bad("needs a ≤ b ≤ c with a < c");
+                }
+            }
+            Membership::Trapezoidal { a, b, c, d } => {
+                if !finite(&[a, b, c, d]) {
+                    return bad("non-finite parameter");
+                }
+                if !(a <= b && b <= c && c <= d && a < d) {
+                    return bad("needs a ≤ b ≤ c ≤ d with a < d");
+                }
+            }
+            Membership::Sector { lo, hi, .. } => {
+                if !finite(&[lo, hi]) {
+                    return bad("non-finite parameter");
+                }
+                if lo >= hi {
+                    return bad("needs lo < hi");
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The rule base of a scalar premise: rule i fires with `μ_i(x) = Δ_i(x) / Σ_k Δ_k(x)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RuleBase {
+    /// One membership function per rule.
+    pub memberships: Vec<Membership>,
+}
+
+impl RuleBase {
+    /// Validates every membership.
+    pub fn new(memberships: Vec<Membership>) -> Result<Self, TsError> {
+        if memberships.is_empty() {
+            return Err(TsError::Membership {
+                what: "rule base".into(),
+                why: "no rules".into(),
+            });
+        }
+        for (i, m) in memberships.iter().enumerate() {
+            m.validate(&format!("rule {}", i + 1))?;
+        }
+        Ok(Self { memberships })
+    }
+
+    /// Number of rules r.
+    pub fn rules(&self) -> usize {
+        self.memberships.len()
+    }
+
+    /// Normalised weights `μ_i(x)` written into `out` (length r), no allocation; they satisfy
+    /// the convex-sum property (12). If every grade is zero (x outside all supports) the
+    /// nearest-by-grade rule cannot be chosen, so an error is returned.
+    #[inline]
+    pub fn weights_into(&self, x: f64, out: &mut [f64]) -> Result<(), TsError> {
+        debug_assert_eq!(out.len(), self.memberships.len());
+        let mut total = 0.0;
+        for (o, m) in out.iter_mut().zip(&self.memberships) {
+            *o = m.grade(x);
+            total += *o;
+        }
+        if !(total > 0.0 && total.is_finite()) {
+            return Err(TsError::NoRuleFires { premise: x });
+        }
+        for o in out.iter_mut() {
+            *o /= total;
+        }
+        Ok(())
+    }
+
+    /// Normalised weights as a new vector.
+    pub fn weights(&self, x: f64) -> Result<Vec<f64>, TsError> {
+        let mut out = vec![0.0; self.rules()];
+        self.weights_into(x, &mut out)?;
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gbell_is_half_at_c_plus_minus_a_and_one_at_c() {
+        for &(a, b, c) in &[
+            (0.5077, 0.4748, 3.1893),
+            (0.1, 2.0, 0.05),
+            (-0.3, -1.5, 1.0),
+        ] {
+            let m = Membership::GeneralizedBell { a, b, c };
+            assert!((m.grade(c + a) - 0.5).abs() < 1e-15);
+            assert!((m.grade(c - a) - 0.5).abs() < 1e-15);
+            assert_eq!(m.grade(c), 1.0);
+        }
+    }
+
+    #[test]
+    fn weights_sum_to_one_on_a_grid() {
+        let rb = RuleBase::new(vec![
+            Membership::GeneralizedBell {
+                a: 0.05,
+                b: 1.5,
+                c: 0.0,
+            },
+            Membership::GeneralizedBell {
+                a: 0.2,
+                b: 0.8,
+                c: 0.3,
+            },
+            Membership::Trapezoidal {
+                a: -1.0,
+                b: 0.0,
+                c: 0.1,
+                d: 0.4,
+            },
+        ])
+        .unwrap();
+        for k in 0..=1000 {
+            let x = -0.5 + k as f64 * 1e-3;
+            let w = rb.weights(x).unwrap();
+            assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+            assert!(w.iter().all(|&v| (0.0..=1.0).contains(&v)));
+        }
+    }
+
+    #[test]
+    fn triangular_trapezoidal_and_sector_shapes() {
+        let t = Membership::Triangular {
+            a: 0.0,
+            b: 1.0,
+            c: 3.0,
+        };
+        assert_eq!(
+            (t.grade(0.5), t.grade(1.0), t.grade(2.0), t.grade(4.0)),
+            (0.5, 1.0, 0.5, 0.0)
+        );
+        let z = Membership::Trapezoidal {
+            a: 0.0,
+            b: 1.0,
+            c: 2.0,
+            d: 4.0,
+        };
+        assert_eq!(
+            (z.grade(0.5), z.grade(1.5), z.grade(3.0), z.grade(-1.0)),
+            (0.5, 1.0, 0.5, 0.0)
+        );
+        let lo = Membership::Sector {
+            lo: -2.0,
+            hi: 2.0,
+            upper: false,
+        };
+        let hi = Membership::Sector {
+            lo: -2.0,
+            hi: 2.0,
+            upper: true,
+        };
+        for x in [-2.0, -0.5, 1.0, 2.0] {
+            assert!((lo.grade(x) + hi.grade(x) - 1.0).abs() < 1e-15);
+        }
+        assert_eq!(hi.grade(1.0), 0.75);
+    }
+
+    #[test]
+    fn invalid_memberships_are_rejected() {
+        assert!(Membership::GeneralizedBell {
+            a: 0.0,
+            b: 1.0,
+            c: 0.0
+        }
+        .validate("x")
+        .is_err());
+        assert!(Membership::GeneralizedBell {
+            a: 1.0,
+            b: f64::NAN,
+            c: 0.0
+        }
+        .validate("x")
+        .is_err());
+        assert!(Membership::Triangular {
+            a: 1.0,
+            b: 0.0,
+            c: 2.0
+        }
+        .validate("x")
+        .is_err());
+        assert!(Membership::Sector {
+            lo: 1.0,
+            hi: 1.0,
+            upper: true
+        }
+        .validate("x")
+        .is_err());
+        let rb = RuleBase::new(vec![Membership::Triangular {
+            a: 0.0,
+            b: 0.5,
+            c: 1.0,
+        }])
+        .unwrap();
+        assert!(matches!(rb.weights(5.0), Err(TsError::NoRuleFires { .. })));
+    }
+}
