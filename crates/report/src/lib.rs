@@ -1,1 +1,8 @@
-//! placeholder
+//! Figures, traces and the HTML report. Knows plots and files, nothing of vehicles or LMIs:
+//! callers hand it plain series.
+
+mod figure;
+mod output;
+
+pub use figure::{render_png, render_png_atomic, render_svg, Figure, LineStyle, Panel, Series};
+pub use output::{replace_dir_atomically, write_atomic, ReportError};

@@ -4,8 +4,11 @@
 //! failure); 2 bad input (file, key, value).
 
 mod analyze;
+mod case;
 mod error;
+mod fit_cmd;
 mod model_file;
+mod output;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -32,13 +35,22 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fit the T–S memberships and stiffnesses to the tyre curves; write fit.json and the figure.
+    Fit {
+        /// Case file (TOML) or the name of an embedded case (default: vehicle-paper).
+        case: Option<String>,
+        /// Output directory (default ./tsftc-out/<case-name>/); files go directly into it.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print fit.json on stdout instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
-fn print_json<T: serde::Serialize>(v: &T) -> Result<(), CliError> {
-    let text = serde_json::to_string_pretty(v)
-        .map_err(|e| CliError::Failed(format!("cannot serialise the result: {e}")))?;
-    println!("{text}");
-    Ok(())
+fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CliError> {
+    serde_json::to_string_pretty(v)
+        .map_err(|e| CliError::Failed(format!("cannot serialise the result: {e}")))
 }
 
 fn run(cli: Cli) -> Result<(), CliError> {
@@ -47,11 +59,27 @@ fn run(cli: Cli) -> Result<(), CliError> {
             let model = model_file::ModelFile::read(&model)?;
             let report = analyze::analyze(&model)?;
             if json {
-                print_json(&report)
+                println!("{}", to_json(&report)?);
             } else {
                 print!("{}", analyze::summary(&report));
-                Ok(())
             }
+            Ok(())
+        }
+        Command::Fit { case, out, json } => {
+            let case = case::Case::load(case.as_deref())?;
+            let outcome = fit_cmd::run_fit(&case)?;
+            let dir = output::out_dir(out, &case.name)?;
+            let text = to_json(&outcome.report)?;
+            output::write(&dir.join("fit.json"), text.as_bytes())?;
+            let figure = fit_cmd::tyre_figure(&outcome);
+            output::figure(&figure, &dir)?;
+            if json {
+                println!("{text}");
+            } else {
+                print!("{}", fit_cmd::summary(&outcome));
+                println!("wrote {}", dir.display());
+            }
+            Ok(())
         }
     }
 }

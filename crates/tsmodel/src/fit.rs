@@ -62,28 +62,39 @@ impl Bell {
     }
 }
 
-/// Guards that keep LM away from degenerate bells (a → 0 or b → 0 make Δ a step or a constant).
+/// Bounds that keep LM away from degenerate bells (a → 0 or b → 0 make Δ a step or a constant)
+/// and from centres far outside the data. Each parameter is mapped smoothly into its interval
+/// (`lo + (hi − lo)·σ(p)`), so LM works on an unconstrained, differentiable problem.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct FitGuards {
-    /// Smallest |a| allowed.
-    pub a_min: f64,
-    /// Largest |a| allowed.
-    pub a_max: f64,
-    /// Smallest |b| allowed.
-    pub b_min: f64,
-    /// Largest |b| allowed.
-    pub b_max: f64,
+    /// Range of |a|.
+    pub a: (f64, f64),
+    /// Range of |b|.
+    pub b: (f64, f64),
+    /// Range of c.
+    pub c: (f64, f64),
 }
 
-impl Default for FitGuards {
-    fn default() -> Self {
+impl FitGuards {
+    /// Bounds relative to the premise range `[x_min, x_max]` of the data:
+    /// a ∈ [0.01 L, 4 L], b ∈ [0.2, 10], c ∈ [x_min − L, x_max + L] with L = x_max − x_min.
+    pub fn for_range(x_min: f64, x_max: f64) -> Self {
+        let l = (x_max - x_min).abs().max(f64::MIN_POSITIVE);
         Self {
-            a_min: 1e-3,
-            a_max: 10.0,
-            b_min: 0.1,
-            b_max: 20.0,
+            a: (0.01 * l, 4.0 * l),
+            b: (0.2, 10.0),
+            c: (x_min - l, x_max + l),
         }
     }
+}
+
+fn squash(p: f64, (lo, hi): (f64, f64)) -> f64 {
+    lo + (hi - lo) / (1.0 + (-p).exp())
+}
+
+fn unsquash(v: f64, (lo, hi): (f64, f64)) -> f64 {
+    let t = ((v - lo) / (hi - lo)).clamp(1e-6, 1.0 - 1e-6);
+    (t / (1.0 - t)).ln()
 }
 
 /// The outcome of one start.
@@ -174,12 +185,15 @@ pub fn consequents_for(bells: &[Bell], data: &CurveSet) -> Option<(Vec<Vec<f64>>
     let w = weights(bells, &data.x)?;
     let (n, r) = w.shape();
     let phi = DMatrix::from_fn(n, r, |j, i| w[(j, i)] * data.x[j]);
-    let svd = phi.clone().svd(true, true);
+    // Normal equations on the small r × r Gram matrix, solved by SVD (robust when the two
+    // columns are nearly collinear); far cheaper than an SVD of the tall Φ in every LM step.
+    let gram = phi.tr_mul(&phi);
+    let gram_svd = gram.svd(true, true);
     let mut thetas = Vec::with_capacity(data.curves.len());
     let mut residual = DVector::zeros(n * data.curves.len());
     for (k, curve) in data.curves.iter().enumerate() {
         let f = DVector::from_column_slice(&curve.values);
-        let theta = svd.solve(&f, 1e-12).ok()?;
+        let theta = gram_svd.solve(&phi.tr_mul(&f), 1e-14).ok()?;
         let e = &phi * &theta - &f;
         for j in 0..n {
             residual[k * n + j] = e[j] / curve.scale;
@@ -189,7 +203,7 @@ pub fn consequents_for(bells: &[Bell], data: &CurveSet) -> Option<(Vec<Vec<f64>>
     Some((thetas, residual))
 }
 
-/// LM parameters: per rule `[c, ln a, ln b]` (a, b > 0 by construction).
+/// LM parameters: per rule the unconstrained pre-images of `[c, a, b]` (see [`FitGuards`]).
 struct Projected<'a> {
     data: &'a CurveSet,
     guards: FitGuards,
@@ -200,13 +214,9 @@ impl Projected<'_> {
     fn bells_of(&self, p: &DVector<f64>) -> Vec<Bell> {
         (0..p.len() / 3)
             .map(|i| Bell {
-                c: p[3 * i],
-                a: p[3 * i + 1]
-                    .exp()
-                    .clamp(self.guards.a_min, self.guards.a_max),
-                b: p[3 * i + 2]
-                    .exp()
-                    .clamp(self.guards.b_min, self.guards.b_max),
+                c: squash(p[3 * i], self.guards.c),
+                a: squash(p[3 * i + 1], self.guards.a),
+                b: squash(p[3 * i + 2], self.guards.b),
             })
             .collect()
     }
@@ -249,14 +259,21 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Projected<'_> {
 }
 
 /// Fits bells + proportional consequents from every start in `starts` and keeps the best
-/// (lowest cost). Rules are then ordered by decreasing consequent of the first curve (rule 1 =
-/// the stiffer rule).
+/// (lowest cost); `guards = None` takes [`FitGuards::for_range`] of the data. Rules are then
+/// ordered by decreasing consequent of the first curve (rule 1 = the stiffer rule).
 pub fn fit_gbell(
     data: &CurveSet,
     starts: &[Vec<Bell>],
-    guards: FitGuards,
+    guards: Option<FitGuards>,
 ) -> Result<FitResult, TsError> {
     check_data(data)?;
+    let (lo, hi) = data
+        .x
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+            (l.min(v), h.max(v))
+        });
+    let guards = guards.unwrap_or_else(|| FitGuards::for_range(lo, hi));
     let r = starts.first().map_or(0, Vec::len);
     if r == 0 || starts.iter().any(|s| s.len() != r) {
         return Err(TsError::Fit(
@@ -272,9 +289,9 @@ pub fn fit_gbell(
             3 * r,
             start.iter().flat_map(|b| {
                 [
-                    b.c,
-                    b.a.abs().clamp(guards.a_min, guards.a_max).ln(),
-                    b.b.abs().clamp(guards.b_min, guards.b_max).ln(),
+                    unsquash(b.c, guards.c),
+                    unsquash(b.a.abs(), guards.a),
+                    unsquash(b.b.abs(), guards.b),
                 ]
             }),
         );
@@ -284,7 +301,7 @@ pub fn fit_gbell(
             p: p0,
         };
         let (solved, report) = LevenbergMarquardt::new()
-            .with_patience(200)
+            .with_patience(60)
             .minimize(problem);
         let bells = solved.bells_of(&solved.p);
         let cost = solved
@@ -430,7 +447,7 @@ mod tests {
     #[test]
     fn noise_free_fit_recovers_the_generating_model() {
         let data = sample(0.0, 1);
-        let fit = fit_gbell(&data, &starts(), FitGuards::default()).unwrap();
+        let fit = fit_gbell(&data, &starts(), None).unwrap();
         let (bells, theta) = truth();
         assert!(
             fit.rms_error.iter().all(|&e| e < 1e-3),
@@ -462,7 +479,7 @@ mod tests {
     fn noisy_fit_is_close_and_its_error_is_at_the_noise_level() {
         let noise = 20.0;
         let data = sample(noise, 2);
-        let fit = fit_gbell(&data, &starts(), FitGuards::default()).unwrap();
+        let fit = fit_gbell(&data, &starts(), None).unwrap();
         let (_, theta) = truth();
         // uniform noise on [−20, 20] has RMS 20/√3 ≈ 11.5 N
         assert!(
@@ -496,10 +513,10 @@ mod tests {
         let mut data = sample(0.0, 1);
         data.curves[1].values.pop();
         assert!(matches!(
-            fit_gbell(&data, &starts(), FitGuards::default()),
+            fit_gbell(&data, &starts(), None),
             Err(TsError::Fit(_))
         ));
         let data = sample(0.0, 1);
-        assert!(fit_gbell(&data, &[], FitGuards::default()).is_err());
+        assert!(fit_gbell(&data, &[], None).is_err());
     }
 }

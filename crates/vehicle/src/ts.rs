@@ -5,9 +5,7 @@
 use crate::{FitParams, SingleTrack, VehicleError, VehicleParams};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
-use tsmodel::fit::{
-    consequents_for, curve_errors, fit_gbell, Bell, Curve, CurveSet, FitGuards, StartResult,
-};
+use tsmodel::fit::{consequents_for, curve_errors, fit_gbell, Bell, Curve, CurveSet, StartResult};
 use tsmodel::{RuleBase, TsModel};
 
 /// Vertex matrices of (9) for per-tyre stiffnesses `c_f`, `c_r` (N/rad):
@@ -124,7 +122,7 @@ pub fn tyre_curves(vehicle: &SingleTrack, fit: &FitParams) -> CurveSet {
 pub fn fit_tyres(vehicle: &SingleTrack, fit: &FitParams) -> Result<TyreFit, VehicleError> {
     fit.validate()?;
     let data = tyre_curves(vehicle, fit);
-    let result = fit_gbell(&data, &default_starts(fit.slip_max), FitGuards::default())?;
+    let result = fit_gbell(&data, &default_starts(fit.slip_max), None)?;
     Ok(TyreFit {
         bells: result.bells,
         front_stiffness: result.consequents[0].clone(),

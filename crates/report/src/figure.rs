@@ -1,0 +1,309 @@
+//! Line figures with one or more panels, rendered to PNG and SVG by plotters with an embedded
+//! DejaVu Sans font (so nothing depends on system fonts).
+
+use crate::ReportError;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::sync::Once;
+
+/// How a series is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LineStyle {
+    /// Index into the palette.
+    pub color: usize,
+    /// Dashed instead of solid.
+    pub dashed: bool,
+    /// Stroke width in pixels.
+    pub width: u32,
+}
+
+impl LineStyle {
+    /// A solid line of palette colour `color`.
+    pub fn solid(color: usize) -> Self {
+        Self {
+            color,
+            dashed: false,
+            width: 2,
+        }
+    }
+    /// A dashed line of palette colour `color`.
+    pub fn dashed(color: usize) -> Self {
+        Self {
+            color,
+            dashed: true,
+            width: 2,
+        }
+    }
+}
+
+/// One curve.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Series {
+    /// Legend text.
+    pub label: String,
+    /// Abscissae.
+    pub x: Vec<f64>,
+    /// Ordinates (same length as `x`).
+    pub y: Vec<f64>,
+    /// Drawing style.
+    pub style: LineStyle,
+}
+
+/// One set of axes.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Panel {
+    /// Caption above the axes.
+    pub title: String,
+    /// X-axis label with unit.
+    pub x_label: String,
+    /// Y-axis label with unit.
+    pub y_label: String,
+    /// Curves.
+    pub series: Vec<Series>,
+    /// Fixed y range; `None`: from the data with a 5 % margin.
+    pub y_range: Option<(f64, f64)>,
+}
+
+/// A figure: panels laid out in a grid of `columns` columns.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Figure {
+    /// Name used in errors and file names.
+    pub name: String,
+    /// Panels, row by row.
+    pub panels: Vec<Panel>,
+    /// Grid columns.
+    pub columns: usize,
+    /// Pixel width.
+    pub width: u32,
+    /// Pixel height.
+    pub height: u32,
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(90, 90, 90),
+];
+
+const FONT: &str = "sans-serif";
+
+fn register_embedded_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bundled TTF always parses; a failure would only mean text is missing.
+        let _ = register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-12 * (1.0 + lo.abs()) {
+        return (lo - 0.5 - lo.abs() * 0.05, hi + 0.5 + hi.abs() * 0.05);
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+) -> Result<(), String> {
+    let (x0, x1) = range(panel.series.iter().flat_map(|s| s.x.iter().copied()));
+    let (x0, x1) = if panel.series.is_empty() {
+        (0.0, 1.0)
+    } else {
+        (x0 + 0.05 * (x1 - x0) / 1.1, x1 - 0.05 * (x1 - x0) / 1.1)
+    };
+    let (y0, y1) = panel
+        .y_range
+        .unwrap_or_else(|| range(panel.series.iter().flat_map(|s| s.y.iter().copied())));
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, (FONT, 18))
+        .margin(8)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for s in &panel.series {
+        let color = PALETTE[s.style.color % PALETTE.len()];
+        let style = color.stroke_width(s.style.width);
+        let points: Vec<(f64, f64)> =
+            s.x.iter()
+                .copied()
+                .zip(s.y.iter().copied())
+                .filter(|(_, y)| y.is_finite())
+                .collect();
+        let anno = if s.style.dashed {
+            chart
+                .draw_series(DashedLineSeries::new(points, 8, 5, style))
+                .map_err(|e| e.to_string())?
+        } else {
+            chart
+                .draw_series(LineSeries::new(points, style))
+                .map_err(|e| e.to_string())?
+        };
+        anno.label(s.label.as_str()).legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+        });
+    }
+    if panel.series.iter().any(|s| !s.label.is_empty()) {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .label_font((FONT, 13))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let columns = fig.columns.max(1);
+    let rows = fig.panels.len().div_ceil(columns).max(1);
+    let areas = root.split_evenly((rows, columns));
+    for (panel, area) in fig.panels.iter().zip(areas.iter()) {
+        draw_panel(area, panel)?;
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+fn check(fig: &Figure) -> Result<(), ReportError> {
+    for p in &fig.panels {
+        for s in &p.series {
+            if s.x.len() != s.y.len() {
+                return Err(ReportError::Render {
+                    figure: fig.name.clone(),
+                    message: format!(
+                        "series '{}' has {} x and {} y values",
+                        s.label,
+                        s.x.len(),
+                        s.y.len()
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Renders to a PNG file.
+pub fn render_png(fig: &Figure, path: &Path) -> Result<(), ReportError> {
+    check(fig)?;
+    register_embedded_font();
+    let root = BitMapBackend::new(path, (fig.width, fig.height)).into_drawing_area();
+    draw(root, fig).map_err(|message| ReportError::Render {
+        figure: fig.name.clone(),
+        message,
+    })
+}
+
+/// Renders to a temporary PNG beside `path`, then renames it into place (no half-written file).
+pub fn render_png_atomic(fig: &Figure, path: &Path) -> Result<(), ReportError> {
+    let stem = path
+        .file_stem()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{stem}.tmp-{}.png", std::process::id()));
+    render_png(fig, &tmp).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })?;
+    std::fs::rename(&tmp, path).map_err(|source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Renders to an SVG string (for files and for inlining in HTML).
+pub fn render_svg(fig: &Figure) -> Result<String, ReportError> {
+    check(fig)?;
+    register_embedded_font();
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (fig.width, fig.height)).into_drawing_area();
+        draw(root, fig).map_err(|message| ReportError::Render {
+            figure: fig.name.clone(),
+            message,
+        })?;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn figure() -> Figure {
+        let x: Vec<f64> = (0..100).map(|i| i as f64 * 0.1).collect();
+        Figure {
+            name: "test".into(),
+            panels: vec![Panel {
+                title: "sine".into(),
+                x_label: "t (s)".into(),
+                y_label: "y (-)".into(),
+                series: vec![
+                    Series {
+                        label: "sin".into(),
+                        y: x.iter().map(|v| v.sin()).collect(),
+                        x: x.clone(),
+                        style: LineStyle::solid(0),
+                    },
+                    Series {
+                        label: "cos".into(),
+                        y: x.iter().map(|v| v.cos()).collect(),
+                        x,
+                        style: LineStyle::dashed(1),
+                    },
+                ],
+                y_range: None,
+            }],
+            columns: 1,
+            width: 400,
+            height: 300,
+        }
+    }
+
+    #[test]
+    fn png_and_svg_render_with_text() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.png");
+        render_png(&figure(), &p).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        let svg = render_svg(&figure()).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("sine") && svg.contains("t (s)"));
+    }
+
+    #[test]
+    fn mismatched_series_is_an_error() {
+        let mut f = figure();
+        f.panels[0].series[0].y.pop();
+        assert!(matches!(render_svg(&f), Err(ReportError::Render { .. })));
+    }
+}

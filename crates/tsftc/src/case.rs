@@ -1,0 +1,142 @@
+//! Case files (TOML): one file holds everything a run needs. Sections: `[vehicle]`, `[tyre]`,
+//! `[fit]`, `[model]`. Unknown keys are errors (a typo must not silently take a default).
+//! The shipped cases are embedded in the binary and can be named instead of a path.
+
+use crate::error::CliError;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use vehicle::{FitParams, Sensors, TyreParams, VehicleParams};
+
+/// `[model]`: how the vehicle becomes a T–S plant.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelSection {
+    /// Which gyros can fail.
+    pub sensors: Sensors,
+    /// N·m of yaw moment per unit of the disturbance d (1000: d in kN·m).
+    pub disturbance_unit: f64,
+}
+
+impl Default for ModelSection {
+    fn default() -> Self {
+        Self {
+            sensors: Sensors::PaperTwoGyros,
+            disturbance_unit: 1000.0,
+        }
+    }
+}
+
+/// A whole case.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// Short name; the default output directory is `./tsftc-out/<name>/`.
+    pub name: String,
+    /// One line for reports.
+    #[serde(default)]
+    pub description: String,
+    /// Vehicle parameters (Table 1).
+    #[serde(default)]
+    pub vehicle: VehicleParams,
+    /// Tyre curve.
+    #[serde(default)]
+    pub tyre: TyreParams,
+    /// T–S fit settings.
+    #[serde(default)]
+    pub fit: FitParams,
+    /// Plant options.
+    #[serde(default)]
+    pub model: ModelSection,
+}
+
+/// The embedded cases: `(name, TOML text)`.
+pub const EMBEDDED: [(&str, &str); 1] = [(
+    "vehicle-paper",
+    include_str!("../../../cases/vehicle-paper.toml"),
+)];
+
+/// The default case when none is given.
+pub const DEFAULT_CASE: &str = "vehicle-paper";
+
+impl Case {
+    /// Parses and validates TOML text; `origin` names the file in messages.
+    pub fn parse(origin: &str, text: &str) -> Result<Self, CliError> {
+        let case: Case = toml::from_str(text)
+            .map_err(|e| CliError::Input(format!("{origin}: {}", e.to_string().trim_end())))?;
+        if case.name.trim().is_empty() || case.name.contains(['/', '\\']) {
+            return Err(CliError::Input(format!(
+                "{origin}: name: must be a non-empty file-name-safe string"
+            )));
+        }
+        let section =
+            |s: &str, e: vehicle::VehicleError| CliError::Input(format!("{origin}: [{s}] {e}"));
+        case.vehicle.validate().map_err(|e| section("vehicle", e))?;
+        case.tyre.validate().map_err(|e| section("tyre", e))?;
+        case.fit.validate().map_err(|e| section("fit", e))?;
+        if !(case.model.disturbance_unit.is_finite() && case.model.disturbance_unit > 0.0) {
+            return Err(CliError::Input(format!(
+                "{origin}: [model] disturbance_unit = {}: must be a positive finite number",
+                case.model.disturbance_unit
+            )));
+        }
+        Ok(case)
+    }
+
+    /// Loads a case by path or by embedded name (`None`: the default case).
+    pub fn load(arg: Option<&str>) -> Result<Self, CliError> {
+        let arg = arg.unwrap_or(DEFAULT_CASE);
+        if let Some((name, text)) = EMBEDDED.iter().find(|(n, _)| *n == arg) {
+            return Self::parse(&format!("embedded case '{name}'"), text);
+        }
+        let path = Path::new(arg);
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            let names: Vec<&str> = EMBEDDED.iter().map(|(n, _)| *n).collect();
+            CliError::Input(format!(
+                "{arg}: cannot read ({e}); not an embedded case either (embedded: {})",
+                names.join(", ")
+            ))
+        })?;
+        Self::parse(&path.display().to_string(), &text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_cases_parse_and_equal_the_defaults() {
+        let c = Case::load(None).unwrap();
+        assert_eq!(c.name, "vehicle-paper");
+        assert_eq!(c.vehicle, VehicleParams::default());
+        assert_eq!(c.tyre, TyreParams::default());
+    }
+
+    fn err(text: &str) -> String {
+        match Case::parse("c.toml", text) {
+            Err(CliError::Input(s)) => s,
+            other => panic!("expected an input error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn bad_case_files_name_file_key_and_reason() {
+        let e = err("name = \"x\"\n[vehicle]\nmasss = 1.0\n");
+        assert!(e.contains("c.toml") && e.contains("masss"), "{e}");
+        let e = err("description = \"no name\"\n");
+        assert!(e.contains("name"), "{e}");
+        let e = err("name = \"x\"\n[vehicle]\nmass = -1500.0\n");
+        assert!(
+            e.contains("[vehicle]") && e.contains("'mass'") && e.contains("positive"),
+            "{e}"
+        );
+        let e = err("name = \"x\"\n[vehicle]\nmass = nan\n");
+        assert!(e.contains("'mass'"), "{e}");
+        let e = err("name = \"x\"\n[tyre]\nmu_peak = \"high\"\n");
+        assert!(e.contains("mu_peak"), "{e}");
+        let e = err("name = \"x\"\n[fit]\nsamples = 3\n");
+        assert!(e.contains("samples"), "{e}");
+        let e = err("name = \"x\"\n[model]\nsensors = \"three-gyros\"\n");
+        assert!(e.contains("sensors") || e.contains("three-gyros"), "{e}");
+    }
+}

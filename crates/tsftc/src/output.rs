@@ -1,0 +1,31 @@
+//! Where and how commands write files: `./tsftc-out/<case-name>/` by default, `--out DIR`
+//! directly; every file written atomically (temporary file, then rename).
+
+use crate::error::CliError;
+use report::Figure;
+use std::path::{Path, PathBuf};
+
+/// The output directory, created if needed.
+pub fn out_dir(out: Option<PathBuf>, case_name: &str) -> Result<PathBuf, CliError> {
+    let dir = out.unwrap_or_else(|| Path::new("tsftc-out").join(case_name));
+    std::fs::create_dir_all(&dir).map_err(|e| {
+        CliError::Input(format!(
+            "{}: cannot create output directory: {e}",
+            dir.display()
+        ))
+    })?;
+    Ok(dir)
+}
+
+/// Writes one file atomically.
+pub fn write(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
+    report::write_atomic(path, bytes).map_err(|e| CliError::Failed(e.to_string()))
+}
+
+/// Writes `<name>.png` and `<name>.svg` into `dir`.
+pub fn figure(fig: &Figure, dir: &Path) -> Result<(), CliError> {
+    let fail = |e: report::ReportError| CliError::Failed(e.to_string());
+    report::render_png_atomic(fig, &dir.join(format!("{}.png", fig.name))).map_err(fail)?;
+    let svg = report::render_svg(fig).map_err(fail)?;
+    write(&dir.join(format!("{}.svg", fig.name)), svg.as_bytes())
+}
