@@ -378,6 +378,59 @@ impl Problem {
         let compiled = compile(self)?;
         solve_compiled(self, &compiled, started.elapsed().as_secs_f64())
     }
+
+    /// Solves, and if the f64 re-check rejects the returned point (the solver's accuracy is
+    /// relative to the problem's scale, a strict margin is absolute), re-centres: the objective
+    /// is fixed within `objective_slack` (relative) of the first optimum and the smallest margin
+    /// of the strict LMIs is maximised (`F + t I ⪯ −εI`, max t ≤ 1). The result is re-checked
+    /// against the ORIGINAL constraints; its `objective` is the original objective.
+    pub fn solve_certified(&self, objective_slack: f64) -> Result<Solution, LmiError> {
+        let first = self.solve()?;
+        if first.verified() || first.status.is_infeasible() {
+            return Ok(first);
+        }
+        let mut p = self.clone();
+        p.objective = Objective::Feasibility;
+        let t = p.scalar("re-centring margin t");
+        let te = t.expr();
+        for c in &mut p.constraints {
+            let n = c.expr.rows();
+            c.expr = match c.kind {
+                ConstraintKind::NegativeDefinite { .. } => {
+                    c.expr.add(&te.kron_left(&DMatrix::identity(n, n)))?
+                }
+                ConstraintKind::PositiveDefinite { .. } => {
+                    c.expr.sub(&te.kron_left(&DMatrix::identity(n, n)))?
+                }
+                _ => c.expr.clone(),
+            };
+        }
+        match (&self.objective, first.objective) {
+            (Objective::Minimize(e), Some(v)) if v.is_finite() => p.at_most(
+                "objective within slack",
+                e.clone(),
+                v + objective_slack * v.abs().max(1e-12),
+            )?,
+            (Objective::Maximize(e), Some(v)) if v.is_finite() => p.at_least(
+                "objective within slack",
+                e.clone(),
+                v - objective_slack * v.abs().max(1e-12),
+            )?,
+            _ => {}
+        }
+        p.at_most("t ≤ 1", te.clone(), 1.0)?;
+        p.maximize(te)?;
+        let mut second = p.solve()?;
+        second.checks = crate::solution::recheck(self, &second.x);
+        second.objective = match &self.objective {
+            Objective::Feasibility => None,
+            Objective::Minimize(e) | Objective::Maximize(e) => Some(e.entry(0, 0).eval(&second.x)),
+        };
+        second.iterations += first.iterations;
+        second.build_seconds += first.build_seconds;
+        second.solve_seconds += first.solve_seconds;
+        Ok(if second.verified() { second } else { first })
+    }
 }
 
 /// Rejects an expression that is not symmetric in every realisation of the variables.

@@ -227,6 +227,13 @@ fn check_constraint(problem: &Problem, idx: usize, x: &[f64]) -> ConstraintCheck
     }
 }
 
+/// Re-checks every constraint of `problem` at `x`.
+pub(crate) fn recheck(problem: &Problem, x: &[f64]) -> Vec<ConstraintCheck> {
+    (0..problem.constraints().len())
+        .map(|i| check_constraint(problem, i, x))
+        .collect()
+}
+
 pub(crate) fn solve_compiled(
     problem: &Problem,
     compiled: &CompiledProblem,

@@ -22,6 +22,14 @@ pub enum SynthError {
     /// A matrix that must be inverted is singular.
     #[error("{step}: {what} is singular")]
     Singular { step: String, what: String },
+    /// The LMIs have no solution the f64 re-check accepts.
+    #[error("{step}: no verified solution (solver status: {status}{}); hint: {hint}", failed.as_ref().map(|f| format!(", first failing constraint: {f}")).unwrap_or_default())]
+    Infeasible {
+        step: String,
+        status: String,
+        failed: Option<String>,
+        hint: String,
+    },
     /// An option is out of range.
     #[error("{step}: {what}")]
     Invalid { step: String, what: String },

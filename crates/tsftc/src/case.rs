@@ -26,6 +26,20 @@ impl Default for ModelSection {
     }
 }
 
+/// `[certificate]`: the closed-loop check.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CertificateSection {
+    /// Strict-LMI margin of the certificate.
+    pub margin: f64,
+}
+
+impl Default for CertificateSection {
+    fn default() -> Self {
+        Self { margin: 1e-7 }
+    }
+}
+
 /// A whole case.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -47,6 +61,15 @@ pub struct Case {
     /// Plant options.
     #[serde(default)]
     pub model: ModelSection,
+    /// Observer design (METHOD.md §3).
+    #[serde(default)]
+    pub observer: synth::observer::ObserverOptions,
+    /// Controller design (METHOD.md §5).
+    #[serde(default)]
+    pub controller: synth::controller::ControllerOptions,
+    /// Certificate (METHOD.md §6).
+    #[serde(default)]
+    pub certificate: CertificateSection,
 }
 
 /// The embedded cases: `(name, TOML text)`.

@@ -324,7 +324,14 @@ pub fn summary(o: &FitOutcome) -> String {
     let r = &o.report;
     let m = &o.ts.fitted;
     let mut s = format!("tyre fit ({}): {:.2} s\n", r.case, r.fit_seconds);
-    s += &format!("  T–S model: r = {} rules, n = {}, m = {}, p = {} outputs, s = {} fault channels\n", m.r(), m.n(), m.m(), m.p(), m.s());
+    s += &format!(
+        "  T–S model: r = {} rules, n = {}, m = {}, p = {} outputs, s = {} fault channels\n",
+        m.r(),
+        m.n(),
+        m.m(),
+        m.p(),
+        m.s()
+    );
     for (i, b) in r.memberships.iter().enumerate() {
         s += &format!(
             "  rule {}: bell a = {:.4}, b = {:.4}, c = {:.4} rad; C_f = {:.0}, C_r = {:.0} N/rad\n",

@@ -5,6 +5,7 @@
 
 mod analyze;
 mod case;
+mod design_cmd;
 mod error;
 mod fit_cmd;
 mod model_file;
@@ -46,6 +47,25 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fit → observer → controller → certificate; write design.json.
+    Design {
+        /// Case file (TOML) or the name of an embedded case (default: vehicle-paper).
+        case: Option<String>,
+        /// Output directory (default ./tsftc-out/<case-name>/); files go directly into it.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print design.json on stdout instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Re-run the certificate from the gains stored in design.json; exit 1 if it fails.
+    Verify {
+        /// A design.json written by `tsftc design`.
+        design: PathBuf,
+        /// Print the certificate as JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CliError> {
@@ -80,6 +100,52 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 println!("wrote {}", dir.display());
             }
             Ok(())
+        }
+        Command::Design { case, out, json } => {
+            let case = case::Case::load(case.as_deref())?;
+            let outcome = design_cmd::run_design(&case)?;
+            let dir = output::out_dir(out, &case.name)?;
+            let text = to_json(&outcome.design)?;
+            output::write(&dir.join("design.json"), text.as_bytes())?;
+            if json {
+                println!("{text}");
+            } else {
+                print!("{}", design_cmd::summary(&outcome.design));
+                println!("wrote {}", dir.join("design.json").display());
+            }
+            if outcome.design.certificate.verified {
+                Ok(())
+            } else {
+                Err(CliError::Failed("the FTC closed loop is NOT verified by the certificate (design.json written for inspection)".into()))
+            }
+        }
+        Command::Verify { design, json } => {
+            let text = std::fs::read_to_string(&design)
+                .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", design.display())))?;
+            let stored: design_cmd::DesignFile = serde_json::from_str(&text).map_err(|e| {
+                CliError::Input(format!("{}: not a design file: {e}", design.display()))
+            })?;
+            let cert = design_cmd::verify(&stored)?;
+            if json {
+                println!("{}", to_json(&cert)?);
+            } else {
+                println!(
+                    "certificate of {}: η = {:.4}, worst re-evaluated eigenvalue {:.3e}, min eig P {:.3e}: {}",
+                    design.display(),
+                    cert.eta,
+                    cert.worst_eigenvalue,
+                    cert.min_eig_p,
+                    if cert.verified { "VERIFIED" } else { "NOT verified" }
+                );
+            }
+            if cert.verified {
+                Ok(())
+            } else {
+                Err(CliError::Failed(format!(
+                    "{}: certificate not verified",
+                    design.display()
+                )))
+            }
         }
     }
 }

@@ -1,0 +1,305 @@
+//! The closed-loop certificate (METHOD.md §4, §6), always run with the gains fixed.
+//!
+//! FTC law `u = Σ_k μ̂_k K_k (y − D_f f̂)`; state `x_a = [e; x]`, triple sum over plant vertex i,
+//! observer rule j and controller rule k:
+//! `ė = T M_j e + TĪ [(ΔA_ij + ΔB_ij K_k C) x + ΔB_ij K_k D_f ℓ e + B_d d]`,
+//! `ẋ = (A_i + B_i K_k C) x + B_i K_k D_f ℓ e + B_d d`.
+//! No-FTC law `u = Σ_k μ̂_k K_k y`: the fault is an input, `[ė; ẋ]` driven by `(d, f)`.
+//!
+//! For every vertex, with one common P: `[[He(P A_cl) + C_zᵀ C_z, P B_cl], [*, −η² I]] ≺ 0`,
+//! minimise η. Then every vertex matrix is rebuilt in plain f64 at the returned (P, η) —
+//! independently of the LMI layer's expressions — and its largest eigenvalue reported;
+//! "verified" only if all are negative and P ≻ 0 by eigenvalues.
+
+use crate::descriptor::Plant;
+use crate::{LmiReport, SynthError};
+use lmi::{Expr, Problem};
+use nalgebra::{DMatrix, SymmetricEigen};
+use serde::{Deserialize, Serialize};
+
+/// Which control law the closed loop uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Law {
+    /// `u = Σ μ̂_k K_k (y − D_f f̂)`.
+    Ftc,
+    /// `u = Σ μ̂_k K_k y` (fault enters as an input).
+    NoFtc,
+}
+
+/// Everything the certificate needs, stored in design.json so `verify` can re-run it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LoopData {
+    /// Plant (nominal rules and uncertainty vertices).
+    pub plant: Plant,
+    /// T M_j per observer rule.
+    #[serde(with = "tsmodel::rows::list")]
+    pub tm: Vec<DMatrix<f64>>,
+    /// T Ī.
+    #[serde(with = "tsmodel::rows")]
+    pub t_ibar: DMatrix<f64>,
+    /// Controller gains K_k.
+    #[serde(with = "tsmodel::rows::list")]
+    pub k: Vec<DMatrix<f64>>,
+}
+
+/// One closed-loop vertex.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Vertex {
+    /// Plant vertex index.
+    pub i: usize,
+    /// Observer rule.
+    pub j: usize,
+    /// Controller rule.
+    pub k: usize,
+    /// A_cl.
+    #[serde(with = "tsmodel::rows")]
+    pub a: DMatrix<f64>,
+    /// B_cl (columns: d, then f for the no-FTC law).
+    #[serde(with = "tsmodel::rows")]
+    pub b: DMatrix<f64>,
+}
+
+/// Builds every closed-loop vertex (i, j, k) of a law.
+pub fn closed_loop_vertices(data: &LoopData, law: Law) -> Result<Vec<Vertex>, SynthError> {
+    let pl = &data.plant;
+    let (n, s) = (pl.n(), pl.s());
+    let ne = n + s;
+    if data.tm.len() != pl.r() || data.k.len() != pl.r() {
+        return Err(SynthError::Dimension {
+            step: "closed loop".into(),
+            what: format!(
+                "{} observer rules and {} gains for {} plant rules",
+                data.tm.len(),
+                data.k.len(),
+                pl.r()
+            ),
+        });
+    }
+    for (j, t) in data.tm.iter().enumerate() {
+        if t.shape() != (ne, ne) {
+            return Err(SynthError::Dimension {
+                step: "closed loop".into(),
+                what: format!(
+                    "T M_{} is {}×{}, expected {ne}×{ne}",
+                    j + 1,
+                    t.nrows(),
+                    t.ncols()
+                ),
+            });
+        }
+    }
+    for (k, kk) in data.k.iter().enumerate() {
+        if kk.shape() != (pl.m(), pl.p()) {
+            return Err(SynthError::Dimension {
+                step: "closed loop".into(),
+                what: format!(
+                    "K_{} is {}×{}, expected {}×{}",
+                    k + 1,
+                    kk.nrows(),
+                    kk.ncols(),
+                    pl.m(),
+                    pl.p()
+                ),
+            });
+        }
+    }
+    let mut ell = DMatrix::zeros(s, ne);
+    ell.view_mut((0, n), (s, s)).fill_with_identity();
+    let mut out = Vec::new();
+    for (i, v) in pl.vertices.iter().enumerate() {
+        for j in 0..pl.r() {
+            let da = &v.a - &pl.a[j];
+            let db = &v.b - &pl.b[j];
+            for (k, kk) in data.k.iter().enumerate() {
+                let kc = kk * &pl.c;
+                let kdf = kk * &pl.df;
+                let mut a = DMatrix::zeros(ne + n, ne + n);
+                let (ee, ex, xe, xx);
+                match law {
+                    Law::Ftc => {
+                        ee = &data.tm[j] + &data.t_ibar * &db * &kdf * &ell;
+                        xe = &v.b * &kdf * &ell;
+                    }
+                    Law::NoFtc => {
+                        ee = data.tm[j].clone();
+                        xe = DMatrix::zeros(n, ne);
+                    }
+                }
+                ex = &data.t_ibar * (&da + &db * &kc);
+                xx = &v.a + &v.b * &kc;
+                a.view_mut((0, 0), (ne, ne)).copy_from(&ee);
+                a.view_mut((0, ne), (ne, n)).copy_from(&ex);
+                a.view_mut((ne, 0), (n, ne)).copy_from(&xe);
+                a.view_mut((ne, ne), (n, n)).copy_from(&xx);
+                let nd = pl.nd();
+                let cols = if law == Law::Ftc { nd } else { nd + s };
+                let mut b = DMatrix::zeros(ne + n, cols);
+                b.view_mut((0, 0), (ne, nd))
+                    .copy_from(&(&data.t_ibar * &pl.bd));
+                b.view_mut((ne, 0), (n, nd)).copy_from(&pl.bd);
+                if law == Law::NoFtc {
+                    b.view_mut((0, nd), (ne, s))
+                        .copy_from(&(&data.t_ibar * &db * &kdf));
+                    b.view_mut((ne, nd), (n, s)).copy_from(&(&v.b * &kdf));
+                }
+                out.push(Vertex { i, j, k, a, b });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Certificate of one law.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Certificate {
+    /// The law certified.
+    pub law: Law,
+    /// L2-gain bound η from the exogenous inputs to z = C_z x_a (∞ if none was found).
+    pub eta: f64,
+    /// Number of vertex LMIs.
+    pub vertices: usize,
+    /// Largest eigenvalue, over all vertices, of the vertex matrix rebuilt in f64 at (P, η).
+    pub worst_eigenvalue: f64,
+    /// Smallest eigenvalue of P.
+    pub min_eig_p: f64,
+    /// All re-evaluated vertex matrices negative definite and P positive definite.
+    pub verified: bool,
+    /// Eigenvalues of each closed-loop vertex A_cl, `[re, im]`.
+    pub vertex_eigenvalues: Vec<Vec<[f64; 2]>>,
+    /// Every A_cl is Hurwitz (necessary, not sufficient, for the common-P certificate).
+    pub vertices_hurwitz: bool,
+    /// Solver statistics.
+    pub lmi: LmiReport,
+    /// The certificate P (empty when not found).
+    #[serde(with = "tsmodel::rows")]
+    pub p: DMatrix<f64>,
+}
+
+fn vertex_matrix(p: &DMatrix<f64>, v: &Vertex, czz: &DMatrix<f64>, eta2: f64) -> DMatrix<f64> {
+    let na = v.a.nrows();
+    let nb = v.b.ncols();
+    let mut m = DMatrix::zeros(na + nb, na + nb);
+    let pa = p * &v.a;
+    m.view_mut((0, 0), (na, na))
+        .copy_from(&(&pa + pa.transpose() + czz));
+    let pb = p * &v.b;
+    m.view_mut((0, na), (na, nb)).copy_from(&pb);
+    m.view_mut((na, 0), (nb, na)).copy_from(&pb.transpose());
+    m.view_mut((na, na), (nb, nb))
+        .copy_from(&(DMatrix::identity(nb, nb) * -eta2));
+    m
+}
+
+/// Runs the certificate of `law` with `C_z` (default I).
+pub fn certify(
+    data: &LoopData,
+    law: Law,
+    cz: Option<&DMatrix<f64>>,
+    margin: f64,
+) -> Result<Certificate, SynthError> {
+    const STEP: &str = "certificate";
+    let e = |source| SynthError::Lmi {
+        step: STEP.into(),
+        source,
+    };
+    let vertices = closed_loop_vertices(data, law)?;
+    let na = vertices[0].a.nrows();
+    let cz = cz.cloned().unwrap_or_else(|| DMatrix::identity(na, na));
+    if cz.ncols() != na {
+        return Err(SynthError::Dimension {
+            step: STEP.into(),
+            what: format!(
+                "C_z has {} columns, the closed loop has {na} states",
+                cz.ncols()
+            ),
+        });
+    }
+    let czz = cz.transpose() * &cz;
+    let mut vertex_eigenvalues = Vec::new();
+    for v in &vertices {
+        let ev = tsmodel::linalg::eigenvalues(&v.a).ok_or_else(|| SynthError::Eigen {
+            step: STEP.into(),
+            what: "A_cl".into(),
+        })?;
+        vertex_eigenvalues.push(ev.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>());
+    }
+    let vertices_hurwitz = vertex_eigenvalues
+        .iter()
+        .all(|v| v.iter().all(|z| z[0] < 0.0));
+    let mut prob = Problem::new();
+    let p = prob.symmetric("P", na);
+    let eta2 = prob.scalar("η²");
+    let pe = p.expr();
+    prob.positive_definite("P ≻ 0", pe.clone(), margin)
+        .map_err(e)?;
+    let czz_e = Expr::constant(&czz);
+    for v in &vertices {
+        let nb = v.b.ncols();
+        let top = pe
+            .rmul(&v.a)
+            .and_then(|x| x.he())
+            .and_then(|x| x.add(&czz_e))
+            .map_err(e)?;
+        let pb = pe.rmul(&v.b).map_err(e)?;
+        let g = eta2.expr().kron_left(&DMatrix::identity(nb, nb)).neg();
+        let m = Expr::sym_block(&[vec![Some(&top)], vec![Some(&pb.t()), Some(&g)]]).map_err(e)?;
+        prob.negative_definite(
+            &format!(
+                "certificate vertex (i={}, j={}, k={})",
+                v.i + 1,
+                v.j + 1,
+                v.k + 1
+            ),
+            m,
+            margin,
+        )
+        .map_err(e)?;
+    }
+    prob.minimize(eta2.expr()).map_err(e)?;
+    prob.settings.tol_feas = 1e-10;
+    prob.settings.tol_gap_abs = 1e-10;
+    prob.settings.tol_gap_rel = 1e-10;
+    let sol = prob.solve().map_err(e)?;
+    let mut lmi = LmiReport::from_solution(&sol);
+    lmi.lmis = vertices.len();
+    if !sol.status.has_point() {
+        return Ok(Certificate {
+            law,
+            eta: f64::INFINITY,
+            vertices: vertices.len(),
+            worst_eigenvalue: f64::INFINITY,
+            min_eig_p: f64::NAN,
+            verified: false,
+            vertex_eigenvalues,
+            vertices_hurwitz,
+            lmi,
+            p: DMatrix::zeros(0, 0),
+        });
+    }
+    let pv = sol.value(&p);
+    let eta2v = sol.scalar(&eta2);
+    // Independent re-check: rebuild each vertex matrix in plain f64 at (P, η²).
+    let worst_eigenvalue = vertices
+        .iter()
+        .map(|v| {
+            SymmetricEigen::new(vertex_matrix(&pv, v, &czz, eta2v))
+                .eigenvalues
+                .max()
+        })
+        .fold(f64::NEG_INFINITY, f64::max);
+    let min_eig_p = SymmetricEigen::new(pv.clone()).eigenvalues.min();
+    let verified = worst_eigenvalue < 0.0 && min_eig_p > 0.0 && eta2v.is_finite();
+    Ok(Certificate {
+        law,
+        eta: eta2v.max(0.0).sqrt(),
+        vertices: vertices.len(),
+        worst_eigenvalue,
+        min_eig_p,
+        verified,
+        vertex_eigenvalues,
+        vertices_hurwitz,
+        lmi,
+        p: pv,
+    })
+}

@@ -1,0 +1,332 @@
+//! Static output-feedback PDC controller `u = Σ_k μ̂_k K_k y_c` designed on the
+//! estimated-premise loop `A_j + B_j K_k C` (METHOD.md §5), by the Crusius–Trofino
+//! linearisation: `Q ≻ 0`, `C_r Q = M C_r`, `F_k = K_{r,k} M`,
+//! `G_jk = He(A_j Q + B_j F_k C_r) + 2αQ ≺ 0`, `K_k = F_k M⁻¹ W_c⁺` with `C = W_c C_r`.
+//! With `C = I` this is the standard PDC state-feedback LMI.
+
+use crate::{LmiReport, SynthError};
+use lmi::{Expr, Problem};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// Which rule-pair conditions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Relaxation {
+    /// Every pair `G_jk ≺ 0` (quadratic, conservative).
+    AllPairs,
+    /// Tuan et al. (2001), paper (36): `G_jj ≺ 0`, `(2/(r−1)) G_jj + G_jk + G_kj ≺ 0` (j ≠ k);
+    /// valid because both indices carry the same premise ξ̂.
+    Tuan,
+}
+
+/// Controller options.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerOptions {
+    /// Rule-pair conditions.
+    pub relaxation: Relaxation,
+    /// Decay rate α (1/s) of the estimated-premise loop.
+    pub decay: f64,
+    /// Find the largest α by bisection instead (then `decay` is ignored).
+    pub max_decay: bool,
+    /// Strict-LMI margin.
+    pub margin: f64,
+}
+
+impl Default for ControllerOptions {
+    fn default() -> Self {
+        Self {
+            relaxation: Relaxation::AllPairs,
+            decay: 0.5,
+            max_decay: false,
+            margin: 1e-7,
+        }
+    }
+}
+
+/// A designed controller.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ControllerDesign {
+    /// Gains K_k (m × p), one per rule.
+    #[serde(rename = "K", with = "tsmodel::rows::list")]
+    pub k: Vec<DMatrix<f64>>,
+    /// Decay rate α certified on the estimated-premise loop.
+    pub alpha: f64,
+    /// Relaxation used.
+    pub relaxation: Relaxation,
+    /// Bound t on ‖F_k‖ (the objective).
+    pub gain_bound: f64,
+    /// C_r (full-row-rank factor of C).
+    #[serde(with = "tsmodel::rows")]
+    pub c_r: DMatrix<f64>,
+    /// W_c (C = W_c C_r).
+    #[serde(with = "tsmodel::rows")]
+    pub w_c: DMatrix<f64>,
+    /// Eigenvalues of A_j + B_j K_k C for every pair, `[j][k][…]` as `[re, im]`.
+    pub loop_eigenvalues: Vec<Vec<Vec<[f64; 2]>>>,
+    /// LMI statistics of the final solve.
+    pub lmi: LmiReport,
+    /// LMI solves (bisection steps included).
+    pub solves: usize,
+}
+
+/// `C = W_c C_r` with `C_r` of full row rank (q = rank C), by SVD: `W_c = U_q`,
+/// `C_r = Σ_q V_qᵀ`, so `W_c⁺ = W_cᵀ`.
+pub fn row_rank_factor(c: &DMatrix<f64>) -> (DMatrix<f64>, DMatrix<f64>) {
+    let q = tsmodel::linalg::rank(c, 1e-12).max(1);
+    let svd = c.clone().svd(true, true);
+    let (u, vt) = (svd.u.expect("U requested"), svd.v_t.expect("Vᵀ requested"));
+    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+    order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
+    let w_c = DMatrix::from_fn(c.nrows(), q, |i, k| u[(i, order[k])]);
+    let c_r = DMatrix::from_fn(q, c.ncols(), |k, j| {
+        svd.singular_values[order[k]] * vt[(order[k], j)]
+    });
+    (w_c, c_r)
+}
+
+fn check(
+    a: &[DMatrix<f64>],
+    b: &[DMatrix<f64>],
+    c: &DMatrix<f64>,
+    opts: &ControllerOptions,
+) -> Result<(), SynthError> {
+    const STEP: &str = "controller";
+    let n = crate::analysis::check_vertices(STEP, a)?;
+    let bad = |what: String| SynthError::Dimension {
+        step: STEP.into(),
+        what,
+    };
+    if b.len() != a.len() {
+        return Err(bad(format!("{} A_j but {} B_j", a.len(), b.len())));
+    }
+    let m = b[0].ncols();
+    if b.iter().any(|bj| bj.shape() != (n, m)) || m == 0 {
+        return Err(bad(format!("every B_j must be {n}×{m}")));
+    }
+    if c.ncols() != n || c.nrows() == 0 {
+        return Err(bad(format!(
+            "C is {}×{}, expected p×{n}",
+            c.nrows(),
+            c.ncols()
+        )));
+    }
+    if b.iter()
+        .chain([c])
+        .any(|m| m.iter().any(|v| !v.is_finite()))
+    {
+        return Err(SynthError::NonFinite {
+            step: STEP.into(),
+            what: "B or C".into(),
+        });
+    }
+    if !(opts.decay.is_finite() && opts.decay >= 0.0)
+        || !(opts.margin.is_finite() && opts.margin >= 0.0)
+    {
+        return Err(SynthError::Invalid {
+            step: STEP.into(),
+            what: format!(
+                "decay = {} and margin = {} must be finite and ≥ 0",
+                opts.decay, opts.margin
+            ),
+        });
+    }
+    Ok(())
+}
+
+struct Solved {
+    k: Vec<DMatrix<f64>>,
+    gain_bound: f64,
+    lmi: LmiReport,
+}
+
+fn solve_at(
+    a: &[DMatrix<f64>],
+    b: &[DMatrix<f64>],
+    w_c: &DMatrix<f64>,
+    c_r: &DMatrix<f64>,
+    alpha: f64,
+    opts: &ControllerOptions,
+) -> Result<Option<Solved>, SynthError> {
+    const STEP: &str = "controller LMIs";
+    let e = |source| SynthError::Lmi {
+        step: STEP.into(),
+        source,
+    };
+    let (n, m, q, r) = (a[0].nrows(), b[0].ncols(), c_r.nrows(), a.len());
+    let mut prob = Problem::new();
+    let qv = prob.symmetric("Q", n);
+    let mv = prob.full("M", q, q);
+    let f: Vec<_> = (0..r)
+        .map(|k| prob.full(&format!("F{}", k + 1), m, q))
+        .collect();
+    let t = prob.scalar("t");
+    let qe = qv.expr();
+    // Q ⪰ I fixes the scale (the conditions are homogeneous in (Q, M, F_k)).
+    prob.positive_definite("Q ⪰ I", qe.clone(), 1.0)
+        .map_err(e)?;
+    prob.equal(
+        "C_r Q = M C_r",
+        &qe.lmul(c_r).map_err(e)?,
+        &mv.expr().rmul(c_r).map_err(e)?,
+    )
+    .map_err(e)?;
+    let g = |j: usize, k: usize| -> Result<Expr, lmi::LmiError> {
+        qe.lmul(&a[j])?
+            .add(&f[k].expr().rmul(c_r)?.lmul(&b[j])?)?
+            .he()?
+            .add(&qe.scale(2.0 * alpha))
+    };
+    let mut count = 0;
+    for j in 0..r {
+        for k in 0..r {
+            let name = format!("G_{}{} ≺ 0", j + 1, k + 1);
+            match opts.relaxation {
+                Relaxation::AllPairs => {
+                    prob.negative_definite(&name, g(j, k).map_err(e)?, opts.margin)
+                        .map_err(e)?;
+                    count += 1;
+                }
+                Relaxation::Tuan if j == k => {
+                    prob.negative_definite(&name, g(j, j).map_err(e)?, opts.margin)
+                        .map_err(e)?;
+                    count += 1;
+                }
+                Relaxation::Tuan if j < k => {
+                    let w = 2.0 / (r as f64 - 1.0);
+                    let sum = g(j, j)
+                        .map_err(e)?
+                        .scale(w)
+                        .add(&g(j, k).map_err(e)?)
+                        .and_then(|x| x.add(&g(k, j)?))
+                        .map_err(e)?;
+                    prob.negative_definite(
+                        &format!("(2/(r−1)) G_{0}{0} + G_{0}{1} + G_{1}{0} ≺ 0", j + 1, k + 1),
+                        sum,
+                        opts.margin,
+                    )
+                    .map_err(e)?;
+                    count += 1;
+                }
+                Relaxation::Tuan => {}
+            }
+        }
+    }
+    for (k, fk) in f.iter().enumerate() {
+        // ‖F_k‖ ≤ t  ⇔  [[t I, F_kᵀ], [F_k, t I]] ⪰ 0
+        let ti_q = t.expr().kron_left(&DMatrix::identity(q, q));
+        let ti_m = t.expr().kron_left(&DMatrix::identity(m, m));
+        let blk = Expr::sym_block(&[vec![Some(&ti_q)], vec![Some(&fk.expr()), Some(&ti_m)]])
+            .map_err(e)?;
+        prob.negative_semidefinite(&format!("‖F_{}‖ ≤ t", k + 1), blk.neg())
+            .map_err(e)?;
+    }
+    prob.minimize(t.expr()).map_err(e)?;
+    let sol = prob.solve().map_err(e)?;
+    let mut lmi = LmiReport::from_solution(&sol);
+    lmi.lmis = count;
+    if !lmi.verified {
+        return Ok(None);
+    }
+    let m_inv = match sol.value(&mv).try_inverse() {
+        Some(x) => x,
+        None => return Ok(None),
+    };
+    let w_pinv = w_c.transpose();
+    let k = f
+        .iter()
+        .map(|fk| sol.value(fk) * &m_inv * &w_pinv)
+        .collect();
+    Ok(Some(Solved {
+        k,
+        gain_bound: sol.scalar(&t),
+        lmi,
+    }))
+}
+
+/// Designs the SOF PDC gains (METHOD.md §5); with `max_decay` bisects α.
+pub fn design_controller(
+    a: &[DMatrix<f64>],
+    b: &[DMatrix<f64>],
+    c: &DMatrix<f64>,
+    opts: &ControllerOptions,
+) -> Result<ControllerDesign, SynthError> {
+    const STEP: &str = "controller";
+    check(a, b, c, opts)?;
+    let (w_c, c_r) = row_rank_factor(c);
+    let mut solves = 0;
+    let (alpha, solved) = if opts.max_decay {
+        solves += 1;
+        let Some(mut best) = solve_at(a, b, &w_c, &c_r, 0.0, opts)? else {
+            return Err(SynthError::Infeasible {
+                step: STEP.into(),
+                status: "infeasible at α = 0".into(),
+                failed: None,
+                hint: "no stabilising static output feedback with a common Lyapunov matrix; try --relaxation tuan".into(),
+            });
+        };
+        let (mut lo, mut hi) = (0.0, 1.0);
+        // grow the bracket
+        while solves < 40 {
+            solves += 1;
+            match solve_at(a, b, &w_c, &c_r, hi, opts)? {
+                Some(s) => {
+                    best = s;
+                    lo = hi;
+                    hi *= 2.0;
+                }
+                None => break,
+            }
+        }
+        while hi - lo > 1e-3 * hi.max(1.0) && solves < 80 {
+            solves += 1;
+            let mid = 0.5 * (lo + hi);
+            match solve_at(a, b, &w_c, &c_r, mid, opts)? {
+                Some(s) => {
+                    best = s;
+                    lo = mid
+                }
+                None => hi = mid,
+            }
+        }
+        (lo, best)
+    } else {
+        solves += 1;
+        match solve_at(a, b, &w_c, &c_r, opts.decay, opts)? {
+            Some(s) => (opts.decay, s),
+            None => {
+                return Err(SynthError::Infeasible {
+                    step: STEP.into(),
+                    status: format!("no verified solution at decay rate α = {}", opts.decay),
+                    failed: None,
+                    hint: "lower the decay rate, or use max_decay to find the largest one".into(),
+                })
+            }
+        }
+    };
+    let mut loop_eigenvalues = Vec::new();
+    for j in 0..a.len() {
+        let mut row = Vec::new();
+        for k in &solved.k {
+            let acl = &a[j] + &b[j] * k * c;
+            let ev = tsmodel::linalg::eigenvalues(&acl).ok_or_else(|| SynthError::Eigen {
+                step: STEP.into(),
+                what: "A_j + B_j K_k C".into(),
+            })?;
+            row.push(ev.iter().map(|z| [z.re, z.im]).collect());
+        }
+        loop_eigenvalues.push(row);
+    }
+    Ok(ControllerDesign {
+        k: solved.k,
+        alpha,
+        relaxation: opts.relaxation,
+        gain_bound: solved.gain_bound,
+        c_r,
+        w_c,
+        loop_eigenvalues,
+        lmi: solved.lmi,
+        solves,
+    })
+}

@@ -1,0 +1,280 @@
+//! Descriptor augmentation of a T–S plant with sensor faults (METHOD.md §2, paper (13)–(14)):
+//! `x̄ = [x; f]`, `Ē = diag(I_n, 0_s)`, `Ã_i = diag(A_i, 0_s)`, `B̄_i = [B_i; 0]`, `Ī = [I_n; 0]`,
+//! `C̄ = [C D_f]`.
+
+use crate::SynthError;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use tsmodel::linalg::rank;
+
+/// One plant vertex `(A_i, B_i)`; with stiffness uncertainty a rule has several.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PlantVertex {
+    /// The rule this vertex belongs to (0-based).
+    pub rule: usize,
+    /// A_i.
+    #[serde(rename = "A", with = "tsmodel::rows")]
+    pub a: DMatrix<f64>,
+    /// B_i.
+    #[serde(rename = "B", with = "tsmodel::rows")]
+    pub b: DMatrix<f64>,
+}
+
+/// The plant data synthesis needs: nominal rule matrices, the vertices the true plant may take
+/// (nominal ones, or the polytope of eq. (6)), and the common output/disturbance/fault maps.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Plant {
+    /// Nominal A_j of each rule (what the observer and controller use).
+    #[serde(rename = "A", with = "tsmodel::rows::list")]
+    pub a: Vec<DMatrix<f64>>,
+    /// Nominal B_j of each rule.
+    #[serde(rename = "B", with = "tsmodel::rows::list")]
+    pub b: Vec<DMatrix<f64>>,
+    /// The vertices the true plant may take (at least the nominal ones).
+    pub vertices: Vec<PlantVertex>,
+    /// C (p × n).
+    #[serde(rename = "C", with = "tsmodel::rows")]
+    pub c: DMatrix<f64>,
+    /// B_d (n × n_d).
+    #[serde(rename = "Bd", with = "tsmodel::rows")]
+    pub bd: DMatrix<f64>,
+    /// D_f (p × s), full column rank.
+    #[serde(rename = "Df", with = "tsmodel::rows")]
+    pub df: DMatrix<f64>,
+}
+
+fn dim(step: &str, what: String) -> SynthError {
+    SynthError::Dimension {
+        step: step.into(),
+        what,
+    }
+}
+
+impl Plant {
+    /// Checks shapes and ranks; `vertices = None` uses the nominal rule matrices.
+    pub fn new(
+        a: Vec<DMatrix<f64>>,
+        b: Vec<DMatrix<f64>>,
+        c: DMatrix<f64>,
+        bd: DMatrix<f64>,
+        df: DMatrix<f64>,
+        vertices: Option<Vec<PlantVertex>>,
+    ) -> Result<Self, SynthError> {
+        const STEP: &str = "plant";
+        let n = crate::analysis::check_vertices(STEP, &a)?;
+        if b.len() != a.len() {
+            return Err(dim(STEP, format!("{} A_i but {} B_i", a.len(), b.len())));
+        }
+        let m = b[0].ncols();
+        for (i, bi) in b.iter().enumerate() {
+            if bi.shape() != (n, m) || m == 0 {
+                return Err(dim(
+                    STEP,
+                    format!(
+                        "B_{} is {}×{}, expected {n}×{m}",
+                        i + 1,
+                        bi.nrows(),
+                        bi.ncols()
+                    ),
+                ));
+            }
+        }
+        if c.ncols() != n || c.nrows() == 0 {
+            return Err(dim(
+                STEP,
+                format!("C is {}×{}, expected p×{n}", c.nrows(), c.ncols()),
+            ));
+        }
+        if bd.nrows() != n || bd.ncols() == 0 {
+            return Err(dim(
+                STEP,
+                format!("B_d is {}×{}, expected {n}×n_d", bd.nrows(), bd.ncols()),
+            ));
+        }
+        let p = c.nrows();
+        if df.nrows() != p || df.ncols() == 0 || df.ncols() > p {
+            return Err(dim(
+                STEP,
+                format!(
+                    "D_f is {}×{}, expected {p}×s with 1 ≤ s ≤ {p}",
+                    df.nrows(),
+                    df.ncols()
+                ),
+            ));
+        }
+        if rank(&df, 1e-12) < df.ncols() {
+            return Err(dim(
+                STEP,
+                format!(
+                    "D_f ({}×{}) must have full column rank",
+                    df.nrows(),
+                    df.ncols()
+                ),
+            ));
+        }
+        for (name, mtx) in [
+            ("B", b.iter().collect::<Vec<_>>()),
+            ("C/B_d/D_f", vec![&c, &bd, &df]),
+        ] {
+            if mtx.iter().any(|m| m.iter().any(|v| !v.is_finite())) {
+                return Err(SynthError::NonFinite {
+                    step: STEP.into(),
+                    what: name.into(),
+                });
+            }
+        }
+        let vertices = match vertices {
+            Some(v) => {
+                for (k, pv) in v.iter().enumerate() {
+                    if pv.a.shape() != (n, n) || pv.b.shape() != (n, m) || pv.rule >= a.len() {
+                        return Err(dim(
+                            STEP,
+                            format!("uncertainty vertex {k} has wrong shape or rule"),
+                        ));
+                    }
+                }
+                if v.is_empty() {
+                    return Err(dim(STEP, "empty vertex list".into()));
+                }
+                v
+            }
+            None => a
+                .iter()
+                .zip(&b)
+                .enumerate()
+                .map(|(rule, (a, b))| PlantVertex {
+                    rule,
+                    a: a.clone(),
+                    b: b.clone(),
+                })
+                .collect(),
+        };
+        Ok(Self {
+            a,
+            b,
+            vertices,
+            c,
+            bd,
+            df,
+        })
+    }
+
+    /// From a T–S model plus optional uncertainty vertices per rule.
+    pub fn from_ts(
+        model: &tsmodel::TsModel,
+        uncertain: &[Vec<(DMatrix<f64>, DMatrix<f64>)>],
+    ) -> Result<Self, SynthError> {
+        let vertices = if uncertain.is_empty() {
+            None
+        } else {
+            Some(
+                uncertain
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(rule, vs)| {
+                        vs.iter().map(move |(a, b)| PlantVertex {
+                            rule,
+                            a: a.clone(),
+                            b: b.clone(),
+                        })
+                    })
+                    .collect(),
+            )
+        };
+        Self::new(
+            model.a.clone(),
+            model.b.clone(),
+            model.c.clone(),
+            model.bd.clone(),
+            model.df.clone(),
+            vertices,
+        )
+    }
+
+    /// States n.
+    pub fn n(&self) -> usize {
+        self.a[0].nrows()
+    }
+    /// Inputs m.
+    pub fn m(&self) -> usize {
+        self.b[0].ncols()
+    }
+    /// Outputs p.
+    pub fn p(&self) -> usize {
+        self.c.nrows()
+    }
+    /// Fault channels s.
+    pub fn s(&self) -> usize {
+        self.df.ncols()
+    }
+    /// Disturbance channels.
+    pub fn nd(&self) -> usize {
+        self.bd.ncols()
+    }
+    /// Rules r.
+    pub fn r(&self) -> usize {
+        self.a.len()
+    }
+}
+
+/// The augmented matrices of §2.
+#[derive(Clone, Debug)]
+pub struct Descriptor {
+    /// Ē = diag(I_n, 0_s).
+    pub e_bar: DMatrix<f64>,
+    /// Ã_j = diag(A_j, 0_s), per rule.
+    pub a_tilde: Vec<DMatrix<f64>>,
+    /// B̄_j = [B_j; 0], per rule.
+    pub b_bar: Vec<DMatrix<f64>>,
+    /// Ī = [I_n; 0].
+    pub i_bar: DMatrix<f64>,
+    /// C̄ = [C D_f].
+    pub c_bar: DMatrix<f64>,
+}
+
+/// `diag(a, b)`.
+pub fn block_diag(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(a.nrows() + b.nrows(), a.ncols() + b.ncols());
+    m.view_mut((0, 0), a.shape()).copy_from(a);
+    m.view_mut(a.shape(), b.shape()).copy_from(b);
+    m
+}
+
+/// `[a; b]`.
+pub fn vstack(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(a.nrows() + b.nrows(), a.ncols());
+    m.view_mut((0, 0), a.shape()).copy_from(a);
+    m.view_mut((a.nrows(), 0), b.shape()).copy_from(b);
+    m
+}
+
+/// `[a b]`.
+pub fn hstack(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(a.nrows(), a.ncols() + b.ncols());
+    m.view_mut((0, 0), a.shape()).copy_from(a);
+    m.view_mut((0, a.ncols()), b.shape()).copy_from(b);
+    m
+}
+
+impl Descriptor {
+    /// Augments with `x̄ = [x; f]` (METHOD.md §2); the paper's `h = D_f f` form is the case
+    /// `D_f = I_p`.
+    pub fn new(plant: &Plant) -> Self {
+        let (n, s, m) = (plant.n(), plant.s(), plant.m());
+        Self {
+            e_bar: block_diag(&DMatrix::identity(n, n), &DMatrix::zeros(s, s)),
+            a_tilde: plant
+                .a
+                .iter()
+                .map(|a| block_diag(a, &DMatrix::zeros(s, s)))
+                .collect(),
+            b_bar: plant
+                .b
+                .iter()
+                .map(|b| vstack(b, &DMatrix::zeros(s, m)))
+                .collect(),
+            i_bar: vstack(&DMatrix::identity(n, n), &DMatrix::zeros(s, n)),
+            c_bar: hstack(&plant.c, &plant.df),
+        }
+    }
+}

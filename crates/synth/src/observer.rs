@@ -1,0 +1,605 @@
+//! Descriptor observers estimating states and sensor faults with unmeasured premises
+//! (METHOD.md §3). Both structures give the error dynamics (E1)
+//! `E ė = Σ_i Σ_j μ_i μ̂_j [M_j e + Ī (ΔA_ij x + ΔB_ij u + B_d d)]`, in which f does not appear.
+//!
+//! Runtime form shared by both: `E ż = Σ_j μ̂_j (M_j z + B̄_j u + N_j y)`, `x̂ = z + H y`;
+//! the paper's structure is `M_j = S_j`, `N_j = 0`, `H = L`.
+
+use crate::descriptor::{block_diag, vstack, Descriptor, Plant};
+use crate::{LmiReport, SynthError};
+use lmi::{Expr, Problem};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use tsmodel::linalg::{eigenvalues, pseudo_inverse};
+
+/// Which observer structure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObserverStructure {
+    /// §3a, paper (15), (20): `K_j = L`, valid for s = p; the state estimate never uses y.
+    Paper,
+    /// §3b: output injection `K_j` with `E` fixed by `G = [0; D_f⁺]`; any s ≤ p.
+    Injection,
+}
+
+/// Which H∞ formulation of Theorem 1.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObserverVariant {
+    /// Premise mismatch as a perturbation: inputs ω = [x; u; d] (METHOD.md §3c default).
+    Perturbation,
+    /// The paper's: the open-loop plant state joins with a common P2 (needs the A_i to share a
+    /// Lyapunov matrix).
+    Augmented,
+}
+
+/// Observer design options.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObserverOptions {
+    /// Structure.
+    pub structure: ObserverStructure,
+    /// H∞ formulation.
+    pub variant: ObserverVariant,
+    /// Disk pole region `(centre, radius)` in the complex plane (centre negative for a stable
+    /// region) imposed on every `T M_j`; `None`: no region.
+    pub disk: Option<(f64, f64)>,
+    /// Weight of γ² in the objective.
+    pub weight_gamma: f64,
+    /// Weight of λ² in the objective (default 1e-3: see METHOD.md §3c on the balance).
+    pub weight_lambda: f64,
+    /// Strict-LMI margin.
+    pub margin: f64,
+}
+
+impl Default for ObserverOptions {
+    fn default() -> Self {
+        Self {
+            structure: ObserverStructure::Paper,
+            variant: ObserverVariant::Perturbation,
+            disk: Some((-10.0, 9.8)),
+            weight_gamma: 1.0,
+            // The mismatch channels' λ is structurally ~100× γ on the vehicle (ΔB_12 ≈ [5; 70]
+            // drives the estimate open loop); equal weights leave γ² numerically invisible.
+            weight_lambda: 1e-3,
+            margin: 1e-7,
+        }
+    }
+}
+
+/// The paper structure's own matrices (20), (21).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PaperMatrices {
+    /// S_j = [[A_j, 0], [−C, −I_p]].
+    #[serde(with = "tsmodel::rows::list")]
+    pub s: Vec<DMatrix<f64>>,
+    /// L = [0; I_p].
+    #[serde(with = "tsmodel::rows")]
+    pub l: DMatrix<f64>,
+    /// ℘ = W⁻¹.
+    #[serde(with = "tsmodel::rows")]
+    pub wp: DMatrix<f64>,
+    /// Ω.
+    #[serde(with = "tsmodel::rows")]
+    pub omega: DMatrix<f64>,
+    /// W = P12⁻¹ N2 − C P11⁻¹ N1 (so ẇ = −W w for w = C e_x + e_h).
+    #[serde(with = "tsmodel::rows")]
+    pub w: DMatrix<f64>,
+    /// LMI variables N1, N2 (for the round-trip check).
+    #[serde(with = "tsmodel::rows")]
+    pub n1: DMatrix<f64>,
+    /// See `n1`.
+    #[serde(with = "tsmodel::rows")]
+    pub n2: DMatrix<f64>,
+    /// P11.
+    #[serde(with = "tsmodel::rows")]
+    pub p11: DMatrix<f64>,
+    /// P12.
+    #[serde(with = "tsmodel::rows")]
+    pub p12: DMatrix<f64>,
+    /// max over j of the distance between eig(E⁻¹S_j) and eig(A_j) ∪ eig(−W) (§3a identity).
+    pub eigenvalue_identity_error: f64,
+}
+
+/// A designed observer.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ObserverDesign {
+    /// Structure used.
+    pub structure: ObserverStructure,
+    /// Formulation used.
+    pub variant: ObserverVariant,
+    /// H∞ bound γ (from d to e).
+    pub gamma: f64,
+    /// Bound λ on the premise-mismatch channels (x, u) or on u_tot (augmented).
+    pub lambda: f64,
+    /// E = Ē + G C̄.
+    #[serde(rename = "E", with = "tsmodel::rows")]
+    pub e: DMatrix<f64>,
+    /// T = E⁻¹.
+    #[serde(rename = "T", with = "tsmodel::rows")]
+    pub t: DMatrix<f64>,
+    /// G.
+    #[serde(rename = "G", with = "tsmodel::rows")]
+    pub g: DMatrix<f64>,
+    /// det E.
+    pub det_e: f64,
+    /// Condition number of E.
+    pub cond_e: f64,
+    /// M_j (error dynamics E ė = M_j e + …).
+    #[serde(rename = "M", with = "tsmodel::rows::list")]
+    pub m: Vec<DMatrix<f64>>,
+    /// Output-injection gains K_j (L for the paper structure).
+    #[serde(rename = "K", with = "tsmodel::rows::list")]
+    pub k: Vec<DMatrix<f64>>,
+    /// N_j (zero for the paper structure).
+    #[serde(rename = "N", with = "tsmodel::rows::list")]
+    pub n: Vec<DMatrix<f64>>,
+    /// H: x̂ = z + H y (T G).
+    #[serde(rename = "H", with = "tsmodel::rows")]
+    pub h: DMatrix<f64>,
+    /// B̄_j.
+    #[serde(rename = "Bbar", with = "tsmodel::rows::list")]
+    pub b_bar: Vec<DMatrix<f64>>,
+    /// Ī.
+    #[serde(rename = "Ibar", with = "tsmodel::rows")]
+    pub i_bar: DMatrix<f64>,
+    /// Eigenvalues of each T M_j, `[re, im]`.
+    pub error_eigenvalues: Vec<Vec<[f64; 2]>>,
+    /// max_j ‖N_j D_f‖ (the observer never sees f; 0 to rounding).
+    pub fault_blindness: f64,
+    /// The paper structure's matrices, when used.
+    pub paper: Option<PaperMatrices>,
+    /// LMI statistics.
+    pub lmi: LmiReport,
+}
+
+fn step_err(step: &'static str) -> impl Fn(lmi::LmiError) -> SynthError {
+    move |source| SynthError::Lmi {
+        step: step.to_string(),
+        source,
+    }
+}
+
+fn inv(step: &str, what: &str, m: &DMatrix<f64>) -> Result<DMatrix<f64>, SynthError> {
+    m.clone()
+        .try_inverse()
+        .filter(|x| x.iter().all(|v| v.is_finite()))
+        .ok_or_else(|| SynthError::Singular {
+            step: step.into(),
+            what: what.into(),
+        })
+}
+
+fn records(m: &DMatrix<f64>, step: &str, what: &str) -> Result<Vec<[f64; 2]>, SynthError> {
+    eigenvalues(m)
+        .map(|v| v.iter().map(|z| [z.re, z.im]).collect())
+        .ok_or_else(|| SynthError::Eigen {
+            step: step.into(),
+            what: what.into(),
+        })
+}
+
+/// Largest distance from each eigenvalue of `a` to the nearest unused one of `b` (greedy).
+pub fn spectrum_distance(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    if a.len() != b.len() {
+        return f64::INFINITY;
+    }
+    let mut used = vec![false; b.len()];
+    let mut worst = 0.0f64;
+    for z in a {
+        let (k, d) = b
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !used[*k])
+            .map(|(k, w)| (k, ((z[0] - w[0]).powi(2) + (z[1] - w[1]).powi(2)).sqrt()))
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+            .unwrap_or((0, f64::INFINITY));
+        used[k] = true;
+        worst = worst.max(d);
+    }
+    worst
+}
+
+/// Adds the H∞ LMIs of §3c for all pairs (plant vertex i, observer rule j) and the disk
+/// region; `ptm[j]` = P T M_j, `pti` = P T Ī, `p` = P as expressions.
+#[allow(clippy::too_many_arguments)]
+fn add_hinf_lmis(
+    prob: &mut Problem,
+    plant: &Plant,
+    opts: &ObserverOptions,
+    ptm: &[Expr],
+    pti: &Expr,
+    p: &Expr,
+    lambda2: &Expr,
+    gamma2: &Expr,
+) -> Result<usize, SynthError> {
+    const STEP: &str = "observer LMIs";
+    let e = step_err(STEP);
+    let (n, m, nd) = (plant.n(), plant.m(), plant.nd());
+    let ne = ptm[0].rows();
+    let id_e = Expr::identity(ne);
+    let mut count = 0;
+    let p2 = match opts.variant {
+        ObserverVariant::Augmented => Some(prob.symmetric("P2", n)),
+        ObserverVariant::Perturbation => None,
+    };
+    if let Some(p2) = &p2 {
+        prob.positive_definite("P2 ≻ 0", p2.expr(), opts.margin)
+            .map_err(&e)?;
+    }
+    for (vi, v) in plant.vertices.iter().enumerate() {
+        for j in 0..plant.r() {
+            let da = &v.a - &plant.a[j];
+            let db = &v.b - &plant.b[j];
+            let top = ptm[j].he().and_then(|h| h.add(&id_e)).map_err(&e)?;
+            let name = format!(
+                "observer LMI (plant vertex {}, rule {}, observer rule {})",
+                vi + 1,
+                v.rule + 1,
+                j + 1
+            );
+            let lmi = match &p2 {
+                None => {
+                    let mut w = DMatrix::zeros(n, n + m + nd);
+                    w.view_mut((0, 0), (n, n)).copy_from(&da);
+                    w.view_mut((0, n), (n, m)).copy_from(&db);
+                    w.view_mut((0, n + m), (n, nd)).copy_from(&plant.bd);
+                    let off = pti.rmul(&w).map_err(&e)?;
+                    let d = Expr::diag(&[
+                        &lambda2.kron_left(&DMatrix::identity(n, n)),
+                        &lambda2.kron_left(&DMatrix::identity(m, m)),
+                        &gamma2.kron_left(&DMatrix::identity(nd, nd)),
+                    ])
+                    .neg();
+                    Expr::sym_block(&[vec![Some(&top)], vec![Some(&off.t()), Some(&d)]])
+                        .map_err(&e)?
+                }
+                Some(p2) => {
+                    let p2e = p2.expr();
+                    let c12 = pti.rmul(&da).map_err(&e)?;
+                    let c13 = pti.rmul(&db).map_err(&e)?;
+                    let c14 = pti.rmul(&plant.bd).map_err(&e)?;
+                    let c22 = p2e.rmul(&v.a).and_then(|x| x.he()).map_err(&e)?;
+                    let c23 = p2e.rmul(&v.b).map_err(&e)?;
+                    let c24 = p2e.rmul(&plant.bd).map_err(&e)?;
+                    let l = lambda2.kron_left(&DMatrix::identity(m, m)).neg();
+                    let g = gamma2.kron_left(&DMatrix::identity(nd, nd)).neg();
+                    let z = Expr::zeros(nd, m);
+                    Expr::sym_block(&[
+                        vec![Some(&top)],
+                        vec![Some(&c12.t()), Some(&c22)],
+                        vec![Some(&c13.t()), Some(&c23.t()), Some(&l)],
+                        vec![Some(&c14.t()), Some(&c24.t()), Some(&z), Some(&g)],
+                    ])
+                    .map_err(&e)?
+                }
+            };
+            prob.negative_definite(&name, lmi, opts.margin)
+                .map_err(&e)?;
+            count += 1;
+        }
+    }
+    if let Some((centre, radius)) = opts.disk {
+        if !(centre.is_finite() && radius.is_finite() && radius > 0.0) {
+            return Err(SynthError::Invalid {
+                step: STEP.into(),
+                what: format!(
+                    "disk ({centre}, {radius}) needs a finite centre and a positive radius"
+                ),
+            });
+        }
+        let q = -centre;
+        for (j, ptmj) in ptm.iter().enumerate() {
+            let rp = p.scale(-radius);
+            let off = p.scale(q).add(ptmj).map_err(&e)?;
+            let lmi =
+                Expr::sym_block(&[vec![Some(&rp)], vec![Some(&off.t()), Some(&rp)]]).map_err(&e)?;
+            prob.negative_definite(
+                &format!("disk region (observer rule {})", j + 1),
+                lmi,
+                opts.margin,
+            )
+            .map_err(&e)?;
+            count += 1;
+        }
+    }
+    Ok(count)
+}
+
+/// Solves with tight tolerances and re-centres when the f64 re-check rejects the point (the
+/// large λ² of the mismatch channels makes these problems badly scaled); the objective may
+/// grow by at most 1e-6 relative in the re-centring.
+fn solve_recentred(prob: &Problem) -> Result<lmi::Solution, lmi::LmiError> {
+    let mut tight = prob.clone();
+    tight.settings.tol_feas = 1e-10;
+    tight.settings.tol_gap_abs = 1e-10;
+    tight.settings.tol_gap_rel = 1e-10;
+    let sol = tight.solve_certified(1e-6)?;
+    if sol.verified() {
+        return Ok(sol);
+    }
+    let relaxed = prob.solve_certified(1e-6)?;
+    Ok(if relaxed.verified() { relaxed } else { sol })
+}
+
+fn check_options(opts: &ObserverOptions) -> Result<(), SynthError> {
+    for (name, v) in [
+        ("weight_gamma", opts.weight_gamma),
+        ("weight_lambda", opts.weight_lambda),
+        ("margin", opts.margin),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(SynthError::Invalid {
+                step: "observer options".into(),
+                what: format!("{name} = {v} must be finite and ≥ 0"),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Designs an observer (METHOD.md §3) for every pair (plant vertex, observer rule).
+pub fn design_observer(
+    plant: &Plant,
+    opts: &ObserverOptions,
+) -> Result<ObserverDesign, SynthError> {
+    check_options(opts)?;
+    match opts.structure {
+        ObserverStructure::Paper => design_paper(plant, opts),
+        ObserverStructure::Injection => design_injection(plant, opts),
+    }
+}
+
+fn infeasible(step: &str, report: &LmiReport) -> SynthError {
+    SynthError::Infeasible {
+        step: step.into(),
+        status: report.status.to_string(),
+        failed: report.first_failure.clone(),
+        hint: "relax the disk region, check that the vertices are observable/stable as the structure needs".into(),
+    }
+}
+
+fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign, SynthError> {
+    const STEP: &str = "observer (paper structure)";
+    let e = step_err(STEP);
+    let (n, p, s) = (plant.n(), plant.p(), plant.s());
+    if s != p {
+        return Err(SynthError::Invalid {
+            step: STEP.into(),
+            what: format!("the paper's structure needs one fault per sensor (s = p), got s = {s}, p = {p}; use the injection structure"),
+        });
+    }
+    let desc = Descriptor::new(plant);
+    // The paper augments with h = D_f f (C̄ = [C I]); f̂ = D_f⁻¹ ĥ. With D_f = I this is §2.
+    let df_inv = inv(STEP, "D_f", &plant.df)?;
+    let c = &plant.c;
+    let mut prob = Problem::new();
+    let p11 = prob.symmetric("P11", n);
+    let p12 = prob.symmetric("P12", p);
+    let n1 = prob.full("N1", n, p);
+    let n2 = prob.full("N2", p, p);
+    let lambda2 = prob.scalar("λ²");
+    let gamma2 = prob.scalar("γ²");
+    prob.positive_definite("P11 ≻ 0", p11.expr(), opts.margin)
+        .map_err(&e)?;
+    prob.positive_definite("P12 ≻ 0", p12.expr(), opts.margin)
+        .map_err(&e)?;
+    let (p11e, p12e, n1e, n2e) = (p11.expr(), p12.expr(), n1.expr(), n2.expr());
+    let n1c = n1e.rmul(c).map_err(&e)?;
+    let n2c = n2e.rmul(c).map_err(&e)?;
+    let mut ptm = Vec::new();
+    for a in &plant.a {
+        // P E⁻¹ S_j = [[P11 A_j + N1 C, N1], [−P12 C A_j − N2 C, −N2]]
+        let b11 = p11e.rmul(a).and_then(|x| x.add(&n1c)).map_err(&e)?;
+        let b21 = p12e
+            .rmul(&(c * a))
+            .map_err(&e)?
+            .neg()
+            .sub(&n2c)
+            .map_err(&e)?;
+        ptm.push(
+            Expr::block(&[
+                vec![Some(&b11), Some(&n1e)],
+                vec![Some(&b21), Some(&n2e.neg())],
+            ])
+            .map_err(&e)?,
+        );
+    }
+    let pti = Expr::block(&[
+        vec![Some(&p11e)],
+        vec![Some(&p12e.rmul(c).map_err(&e)?.neg())],
+    ])
+    .map_err(&e)?;
+    let pe = Expr::diag(&[&p11e, &p12e]);
+    let count = add_hinf_lmis(
+        &mut prob,
+        plant,
+        opts,
+        &ptm,
+        &pti,
+        &pe,
+        &lambda2.expr(),
+        &gamma2.expr(),
+    )?;
+    let obj = gamma2
+        .expr()
+        .scale(opts.weight_gamma)
+        .add(&lambda2.expr().scale(opts.weight_lambda))
+        .map_err(&e)?;
+    prob.minimize(obj).map_err(&e)?;
+    let sol = solve_recentred(&prob).map_err(&e)?;
+    let mut lmi = LmiReport::from_solution(&sol);
+    lmi.lmis = count;
+    if !lmi.verified {
+        return Err(infeasible(STEP, &lmi));
+    }
+    let (p11v, p12v, n1v, n2v) = (
+        sol.value(&p11),
+        sol.value(&p12),
+        sol.value(&n1),
+        sol.value(&n2),
+    );
+    // Recovery (21): W = P12⁻¹N2 − C P11⁻¹N1, ℘ = W⁻¹, Ω = P11⁻¹ N1 ℘.
+    let p11i = inv(STEP, "P11", &p11v)?;
+    let p12i = inv(STEP, "P12", &p12v)?;
+    let w = &p12i * &n2v - c * &p11i * &n1v;
+    let wp = inv(STEP, "W (so E would be singular)", &w)?;
+    let omega = &p11i * &n1v * &wp;
+    let g = vstack(&omega, &wp);
+    let c_bar_h = crate::descriptor::hstack(c, &DMatrix::identity(p, p));
+    let e_mat = &desc.e_bar + &g * &c_bar_h;
+    let t = inv(STEP, "E", &e_mat)?;
+    let l = vstack(&DMatrix::zeros(n, p), &DMatrix::identity(p, p));
+    let s_list: Vec<DMatrix<f64>> = plant
+        .a
+        .iter()
+        .map(|a| &block_diag(a, &DMatrix::zeros(p, p)) - &l * &c_bar_h)
+        .collect();
+    let mut error_eigenvalues = Vec::new();
+    let mut identity_error = 0.0f64;
+    for (j, sj) in s_list.iter().enumerate() {
+        let ev = records(&(&t * sj), STEP, &format!("E⁻¹S_{}", j + 1))?;
+        let mut union = records(&plant.a[j], STEP, &format!("A_{}", j + 1))?;
+        union.extend(records(&(-&w), STEP, "−W")?);
+        identity_error = identity_error.max(spectrum_distance(&ev, &union));
+        error_eigenvalues.push(ev);
+    }
+    let svd = e_mat.clone().svd(false, false);
+    let cond_e = svd.singular_values.max() / svd.singular_values.min();
+    // Express in f-coordinates when D_f ≠ I: x̄ = [x; f] = diag(I, D_f⁻¹) [x; h].
+    let to_f = block_diag(&DMatrix::identity(n, n), &df_inv);
+    let from_f = block_diag(&DMatrix::identity(n, n), &plant.df);
+    let e_f = &e_mat * &from_f;
+    let t_f = &to_f * &t;
+    let m_f: Vec<DMatrix<f64>> = s_list.iter().map(|sj| sj * &from_f).collect();
+    let h_f = &to_f * &l;
+    Ok(ObserverDesign {
+        structure: ObserverStructure::Paper,
+        variant: opts.variant,
+        gamma: sol.scalar(&gamma2).max(0.0).sqrt(),
+        lambda: sol.scalar(&lambda2).max(0.0).sqrt(),
+        det_e: e_mat.determinant(),
+        cond_e,
+        e: e_f,
+        t: t_f,
+        g: g.clone(),
+        m: m_f,
+        k: vec![l.clone(); plant.r()],
+        n: vec![DMatrix::zeros(n + p, p); plant.r()],
+        h: h_f,
+        b_bar: desc.b_bar.clone(),
+        i_bar: desc.i_bar.clone(),
+        error_eigenvalues,
+        fault_blindness: 0.0,
+        paper: Some(PaperMatrices {
+            s: s_list,
+            l,
+            wp,
+            omega,
+            w,
+            n1: n1v,
+            n2: n2v,
+            p11: p11v,
+            p12: p12v,
+            eigenvalue_identity_error: identity_error,
+        }),
+        lmi,
+    })
+}
+
+fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign, SynthError> {
+    const STEP: &str = "observer (output injection)";
+    let e = step_err(STEP);
+    let (n, p, s) = (plant.n(), plant.p(), plant.s());
+    let desc = Descriptor::new(plant);
+    let df_pinv = pseudo_inverse(&plant.df).ok_or_else(|| SynthError::Singular {
+        step: STEP.into(),
+        what: "D_f".into(),
+    })?;
+    let g = vstack(&DMatrix::zeros(n, p), &df_pinv);
+    let e_mat = &desc.e_bar + &g * &desc.c_bar;
+    let t = inv(STEP, "E", &e_mat)?;
+    let ne = n + s;
+    let mut prob = Problem::new();
+    let pv = prob.symmetric("P", ne);
+    let y: Vec<_> = (0..plant.r())
+        .map(|j| prob.full(&format!("Y{}", j + 1), ne, p))
+        .collect();
+    let lambda2 = prob.scalar("λ²");
+    let gamma2 = prob.scalar("γ²");
+    prob.positive_definite("P ≻ 0", pv.expr(), opts.margin)
+        .map_err(&e)?;
+    let pe = pv.expr();
+    let mut ptm = Vec::new();
+    for (j, a_t) in desc.a_tilde.iter().enumerate() {
+        // P T M_j = P T Ã_j − Y_j C̄
+        ptm.push(
+            pe.rmul(&(&t * a_t))
+                .and_then(|x| x.sub(&y[j].expr().rmul(&desc.c_bar)?))
+                .map_err(&e)?,
+        );
+    }
+    let pti = pe.rmul(&(&t * &desc.i_bar)).map_err(&e)?;
+    let count = add_hinf_lmis(
+        &mut prob,
+        plant,
+        opts,
+        &ptm,
+        &pti,
+        &pe,
+        &lambda2.expr(),
+        &gamma2.expr(),
+    )?;
+    let obj = gamma2
+        .expr()
+        .scale(opts.weight_gamma)
+        .add(&lambda2.expr().scale(opts.weight_lambda))
+        .map_err(&e)?;
+    prob.minimize(obj).map_err(&e)?;
+    let sol = solve_recentred(&prob).map_err(&e)?;
+    let mut lmi = LmiReport::from_solution(&sol);
+    lmi.lmis = count;
+    if !lmi.verified {
+        return Err(infeasible(STEP, &lmi));
+    }
+    let p_inv = inv(STEP, "P", &sol.value(&pv))?;
+    let k: Vec<DMatrix<f64>> = y.iter().map(|yj| &e_mat * &p_inv * sol.value(yj)).collect();
+    let m: Vec<DMatrix<f64>> = desc
+        .a_tilde
+        .iter()
+        .zip(&k)
+        .map(|(a, kj)| a - kj * &desc.c_bar)
+        .collect();
+    let tg = &t * &g;
+    let nmat: Vec<DMatrix<f64>> = k.iter().zip(&m).map(|(kj, mj)| kj + mj * &tg).collect();
+    let fault_blindness = nmat
+        .iter()
+        .map(|nj| (nj * &plant.df).amax())
+        .fold(0.0, f64::max);
+    let mut error_eigenvalues = Vec::new();
+    for (j, mj) in m.iter().enumerate() {
+        error_eigenvalues.push(records(&(&t * mj), STEP, &format!("T M_{}", j + 1))?);
+    }
+    let svd = e_mat.clone().svd(false, false);
+    Ok(ObserverDesign {
+        structure: ObserverStructure::Injection,
+        variant: opts.variant,
+        gamma: sol.scalar(&gamma2).max(0.0).sqrt(),
+        lambda: sol.scalar(&lambda2).max(0.0).sqrt(),
+        det_e: e_mat.determinant(),
+        cond_e: svd.singular_values.max() / svd.singular_values.min(),
+        e: e_mat,
+        t,
+        g,
+        m,
+        k,
+        n: nmat,
+        h: tg,
+        b_bar: desc.b_bar,
+        i_bar: desc.i_bar,
+        error_eigenvalues,
+        fault_blindness,
+        paper: None,
+        lmi,
+    })
+}

@@ -1,0 +1,221 @@
+//! `tsftc design`: fit → observer → controller → certificate, written to design.json;
+//! `tsftc verify design.json`: the certificate again, from the stored gains alone.
+
+use crate::case::Case;
+use crate::error::CliError;
+use crate::fit_cmd::{run_fit, FitOutcome};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+use synth::certificate::{certify, Certificate, Law, LoopData};
+use synth::controller::{design_controller, ControllerDesign};
+use synth::descriptor::Plant;
+use synth::observer::{design_observer, ObserverDesign};
+use synth::structure::{analyse, Structure};
+
+/// Both certificates.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Certificates {
+    /// The FTC loop u = K(y − D_f f̂).
+    pub ftc: Certificate,
+    /// The loop without FTC, u = K y (gain from (d, f)).
+    pub no_ftc: Certificate,
+    /// The FTC certificate verified (the one `verify` checks).
+    pub verified: bool,
+}
+
+/// Seconds per stage.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Timings {
+    /// Tyre fit.
+    pub fit_s: f64,
+    /// Observer LMI (build + solve).
+    pub observer_s: f64,
+    /// Controller LMI(s).
+    pub controller_s: f64,
+    /// Both certificates.
+    pub certificate_s: f64,
+}
+
+/// design.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DesignFile {
+    /// Case name.
+    pub case: String,
+    /// Structural analysis of the sensor set.
+    pub structure: Structure,
+    /// The observer.
+    pub observer: ObserverDesign,
+    /// The controller.
+    pub controller: ControllerDesign,
+    /// The certificates.
+    pub certificate: Certificates,
+    /// Number of LMIs per stage (vertex combinations included).
+    pub lmi_counts: LmiCounts,
+    /// Everything `verify` needs to rebuild the closed loop.
+    pub loop_data: LoopData,
+    /// Margin used by the certificate.
+    pub certificate_margin: f64,
+    /// Timings.
+    pub timings: Timings,
+}
+
+/// LMI counts.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LmiCounts {
+    /// Observer LMIs (pairs × vertices, plus disk regions).
+    pub observer: usize,
+    /// Controller LMIs.
+    pub controller: usize,
+    /// Certificate vertex LMIs per law.
+    pub certificate: usize,
+    /// Plant vertices (2 per rule with stiffness uncertainty).
+    pub plant_vertices: usize,
+}
+
+/// The whole design of a case, plus the fit it came from.
+pub struct DesignOutcome {
+    /// The fit stage.
+    pub fit: FitOutcome,
+    /// The design.
+    pub design: DesignFile,
+}
+
+/// Runs fit → observer → controller → certificates.
+pub fn run_design(case: &Case) -> Result<DesignOutcome, CliError> {
+    let fit = run_fit(case)?;
+    let mut timings = Timings {
+        fit_s: fit.report.fit_seconds,
+        ..Default::default()
+    };
+    let plant = Plant::from_ts(&fit.ts.fitted, &fit.ts.uncertain_vertices)?;
+    let structure = analyse(&plant);
+    let t0 = Instant::now();
+    let observer = design_observer(&plant, &case.observer)?;
+    timings.observer_s = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let controller = design_controller(&plant.a, &plant.b, &plant.c, &case.controller)?;
+    timings.controller_s = t0.elapsed().as_secs_f64();
+    let loop_data = LoopData {
+        plant: plant.clone(),
+        tm: observer.m.iter().map(|m| &observer.t * m).collect(),
+        t_ibar: &observer.t * &observer.i_bar,
+        k: controller.k.clone(),
+    };
+    let t0 = Instant::now();
+    let margin = case.certificate.margin;
+    let ftc = certify(&loop_data, Law::Ftc, None, margin)?;
+    let no_ftc = certify(&loop_data, Law::NoFtc, None, margin)?;
+    timings.certificate_s = t0.elapsed().as_secs_f64();
+    let lmi_counts = LmiCounts {
+        observer: observer.lmi.lmis,
+        controller: controller.lmi.lmis,
+        certificate: ftc.vertices,
+        plant_vertices: plant.vertices.len(),
+    };
+    let verified = ftc.verified;
+    let design = DesignFile {
+        case: case.name.clone(),
+        structure,
+        observer,
+        controller,
+        certificate: Certificates {
+            ftc,
+            no_ftc,
+            verified,
+        },
+        lmi_counts,
+        loop_data,
+        certificate_margin: margin,
+        timings,
+    };
+    Ok(DesignOutcome { fit, design })
+}
+
+/// Re-runs the FTC certificate from stored data.
+pub fn verify(design: &DesignFile) -> Result<Certificate, CliError> {
+    Ok(certify(
+        &design.loop_data,
+        Law::Ftc,
+        None,
+        design.certificate_margin,
+    )?)
+}
+
+fn eig_list(ev: &[[f64; 2]]) -> String {
+    ev.iter()
+        .map(|z| {
+            if z[1].abs() < 1e-12 {
+                format!("{:.3}", z[0])
+            } else {
+                format!("{:.3}{:+.3}i", z[0], z[1])
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn cert_line(name: &str, c: &Certificate) -> String {
+    let verdict = if c.verified {
+        "VERIFIED"
+    } else {
+        "NOT verified"
+    };
+    format!(
+        "  {name}: η = {:.4}, {} vertices, worst re-evaluated eigenvalue {:.3e}, min eig P {:.3e}, solver {} ({} it.) — {verdict}\n",
+        c.eta, c.vertices, c.worst_eigenvalue, c.min_eig_p, c.lmi.status, c.lmi.iterations
+    )
+}
+
+/// The readable summary.
+pub fn summary(d: &DesignFile) -> String {
+    let mut s = format!("design ({})\n", d.case);
+    s += "structure:\n";
+    for line in &d.structure.statements {
+        s += &format!("  * {line}\n");
+    }
+    let o = &d.observer;
+    s += &format!(
+        "observer ({:?}, {:?}): γ = {:.4}, λ = {:.4}, det E = {:.3e}, cond E = {:.1}, {} LMIs, {} in {} it., worst eig {:.2e}\n",
+        o.structure,
+        o.variant,
+        o.gamma,
+        o.lambda,
+        o.det_e,
+        o.cond_e,
+        o.lmi.lmis,
+        o.lmi.status,
+        o.lmi.iterations,
+        o.lmi.worst_eigenvalue.unwrap_or(f64::NAN)
+    );
+    for (j, ev) in o.error_eigenvalues.iter().enumerate() {
+        s += &format!("  eig(T M_{}) = [{}]\n", j + 1, eig_list(ev));
+    }
+    if let Some(p) = &o.paper {
+        s += &format!(
+            "  §3a identity eig(E⁻¹S_j) = eig(A_j) ∪ eig(−W): max error {:.2e}\n",
+            p.eigenvalue_identity_error
+        );
+    }
+    let c = &d.controller;
+    s += &format!(
+        "controller ({:?}, α = {:.3}): {} LMIs, {} in {} it.\n",
+        c.relaxation, c.alpha, c.lmi.lmis, c.lmi.status, c.lmi.iterations
+    );
+    for (k, kk) in c.k.iter().enumerate() {
+        s += &format!(
+            "  K_{} = {:?}\n",
+            k + 1,
+            kk.iter()
+                .map(|v| (v * 1e4).round() / 1e4)
+                .collect::<Vec<_>>()
+        );
+    }
+    s += "certificate (common P over every (plant vertex, observer rule, controller rule)):\n";
+    s += &cert_line("FTC   ", &d.certificate.ftc);
+    s += &cert_line("no FTC", &d.certificate.no_ftc);
+    s += &format!(
+        "timings: fit {:.2} s, observer {:.3} s, controller {:.3} s, certificates {:.3} s\n",
+        d.timings.fit_s, d.timings.observer_s, d.timings.controller_s, d.timings.certificate_s
+    );
+    s
+}
