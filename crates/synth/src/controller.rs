@@ -121,8 +121,10 @@ fn check(
             what: "B or C".into(),
         });
     }
-    if !(opts.decay.is_finite() && opts.decay >= 0.0)
-        || !(opts.margin.is_finite() && opts.margin >= 0.0)
+    if !(opts.decay.is_finite()
+        && opts.decay >= 0.0
+        && opts.margin.is_finite()
+        && opts.margin >= 0.0)
     {
         return Err(SynthError::Invalid {
             step: STEP.into(),

@@ -42,7 +42,9 @@ pub struct ObserverOptions {
     /// H∞ formulation.
     pub variant: ObserverVariant,
     /// Disk pole region `(centre, radius)` in the complex plane (centre negative for a stable
-    /// region) imposed on every `T M_j`; `None`: no region.
+    /// region) imposed on every `T M_j`; `None`: no region. In files: `[centre, radius]`, or
+    /// `[]` for none.
+    #[serde(with = "disk_serde")]
     pub disk: Option<(f64, f64)>,
     /// Weight of γ² in the objective.
     pub weight_gamma: f64,
@@ -63,6 +65,27 @@ impl Default for ObserverOptions {
             // drives the estimate open loop); equal weights leave γ² numerically invisible.
             weight_lambda: 1e-3,
             margin: 1e-7,
+        }
+    }
+}
+
+mod disk_serde {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(d: &Option<(f64, f64)>, s: S) -> Result<S::Ok, S::Error> {
+        match d {
+            Some((c, r)) => s.collect_seq([c, r]),
+            None => s.collect_seq(std::iter::empty::<f64>()),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<(f64, f64)>, D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        match v.as_slice() {
+            [] => Ok(None),
+            [c, r] if c.is_finite() && r.is_finite() && *r > 0.0 => Ok(Some((*c, *r))),
+            _ => Err(D::Error::custom("disk must be [centre, radius] with a finite centre and a positive radius, or [] for none")),
         }
     }
 }

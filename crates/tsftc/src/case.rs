@@ -73,10 +73,16 @@ pub struct Case {
 }
 
 /// The embedded cases: `(name, TOML text)`.
-pub const EMBEDDED: [(&str, &str); 1] = [(
-    "vehicle-paper",
-    include_str!("../../../cases/vehicle-paper.toml"),
-)];
+pub const EMBEDDED: [(&str, &str); 2] = [
+    (
+        "vehicle-paper",
+        include_str!("../../../cases/vehicle-paper.toml"),
+    ),
+    (
+        "vehicle-redundant",
+        include_str!("../../../cases/vehicle-redundant.toml"),
+    ),
+];
 
 /// The default case when none is given.
 pub const DEFAULT_CASE: &str = "vehicle-paper";
@@ -96,6 +102,12 @@ impl Case {
         case.vehicle.validate().map_err(|e| section("vehicle", e))?;
         case.tyre.validate().map_err(|e| section("tyre", e))?;
         case.fit.validate().map_err(|e| section("fit", e))?;
+        if !(case.certificate.margin.is_finite() && case.certificate.margin >= 0.0) {
+            return Err(CliError::Input(format!(
+                "{origin}: [certificate] margin = {}: must be finite and ≥ 0",
+                case.certificate.margin
+            )));
+        }
         if !(case.model.disturbance_unit.is_finite() && case.model.disturbance_unit > 0.0) {
             return Err(CliError::Input(format!(
                 "{origin}: [model] disturbance_unit = {}: must be a positive finite number",

@@ -10,6 +10,7 @@ mod error;
 mod fit_cmd;
 mod model_file;
 mod output;
+mod synth_cmd;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -58,11 +59,55 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Synthesis on raw matrices (MODEL.json as for `analyze`).
+    #[command(subcommand)]
+    Synth(SynthCommand),
     /// Re-run the certificate from the gains stored in design.json; exit 1 if it fails.
     Verify {
         /// A design.json written by `tsftc design`.
         design: PathBuf,
         /// Print the certificate as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum SynthCommand {
+    /// Static output-feedback PDC gains (needs A, B, C).
+    Controller {
+        /// Model file.
+        model: PathBuf,
+        /// Rule-pair conditions: all-pairs or tuan.
+        #[arg(long, default_value = "all-pairs")]
+        relaxation: String,
+        /// Decay rate α (1/s); omit with --max-decay.
+        #[arg(long, default_value_t = 0.0)]
+        decay: f64,
+        /// Bisect for the largest decay rate.
+        #[arg(long)]
+        max_decay: bool,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Descriptor observer (needs A, B, C, Bd, Df).
+    Observer {
+        /// Model file.
+        model: PathBuf,
+        /// paper or injection.
+        #[arg(long, default_value = "injection")]
+        structure: String,
+        /// perturbation or augmented.
+        #[arg(long, default_value = "perturbation")]
+        variant: String,
+        /// Disk pole region CENTRE,RADIUS (complex plane; e.g. --disk=-10,9.8), or "none".
+        #[arg(long, default_value = "-10,9.8", allow_hyphen_values = true)]
+        disk: String,
+        /// Objective weight of λ².
+        #[arg(long, default_value_t = 1e-3)]
+        weight_lambda: f64,
+        /// Print JSON.
         #[arg(long)]
         json: bool,
     },
@@ -105,6 +150,11 @@ fn run(cli: Cli) -> Result<(), CliError> {
             let case = case::Case::load(case.as_deref())?;
             let outcome = design_cmd::run_design(&case)?;
             let dir = output::out_dir(out, &case.name)?;
+            output::write(
+                &dir.join("fit.json"),
+                to_json(&outcome.fit.report)?.as_bytes(),
+            )?;
+            output::figure(&fit_cmd::tyre_figure(&outcome.fit), &dir)?;
             let text = to_json(&outcome.design)?;
             output::write(&dir.join("design.json"), text.as_bytes())?;
             if json {
@@ -119,6 +169,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 Err(CliError::Failed("the FTC closed loop is NOT verified by the certificate (design.json written for inspection)".into()))
             }
         }
+        Command::Synth(cmd) => synth_cmd::run(cmd),
         Command::Verify { design, json } => {
             let text = std::fs::read_to_string(&design)
                 .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", design.display())))?;

@@ -1,0 +1,179 @@
+//! `tsftc design`, `verify` and `synth` end to end.
+
+use std::process::Command;
+
+fn tsftc(args: &[&str], cwd: &std::path::Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tsftc"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the binary runs")
+}
+
+#[test]
+fn vehicle_design_is_verified_and_verify_reproduces_it() {
+    let dir = tempfile::tempdir().unwrap();
+    for case in ["vehicle-paper", "vehicle-redundant"] {
+        let out = dir.path().join(case);
+        let o = tsftc(
+            &["design", case, "--out", out.to_str().unwrap(), "--json"],
+            dir.path(),
+        );
+        assert!(
+            o.status.success(),
+            "{case}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let d: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("design.json")).unwrap()).unwrap();
+        assert_eq!(d["certificate"]["verified"], true, "{case}");
+        assert!(
+            d["certificate"]["ftc"]["worst_eigenvalue"]
+                .as_f64()
+                .unwrap()
+                < 0.0
+        );
+        assert!(d["certificate"]["ftc"]["min_eig_p"].as_f64().unwrap() > 0.0);
+        assert!(d["observer"]["gamma"].as_f64().unwrap() > 0.0);
+        assert!(out.join("fit.json").exists() && out.join("tyre-fit.png").exists());
+        let v = tsftc(
+            &[
+                "verify",
+                out.join("design.json").to_str().unwrap(),
+                "--json",
+            ],
+            dir.path(),
+        );
+        assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+        let cert: serde_json::Value = serde_json::from_slice(&v.stdout).unwrap();
+        let stored = d["certificate"]["ftc"]["eta"].as_f64().unwrap();
+        assert!((cert["eta"].as_f64().unwrap() - stored).abs() < 1e-6 * stored.max(1.0));
+    }
+    let paper: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("vehicle-paper/design.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(paper["structure"]["estimate_uses_sensors"], false);
+    assert!(
+        paper["observer"]["paper"]["eigenvalue_identity_error"]
+            .as_f64()
+            .unwrap()
+            < 1e-9
+    );
+    let redundant: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("vehicle-redundant/design.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(redundant["structure"]["estimate_uses_sensors"], true);
+}
+
+#[test]
+fn tampered_gains_fail_verification_with_exit_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = tsftc(&["design", "--out", "d"], dir.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let path = dir.path().join("d/design.json");
+    let mut d: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    // a positive yaw-rate feedback of 5 per gyro destabilises the loop
+    for k in d["loop_data"]["k"].as_array_mut().unwrap() {
+        *k = serde_json::json!([[5.0, 5.0]]);
+    }
+    std::fs::write(dir.path().join("bad.json"), serde_json::to_vec(&d).unwrap()).unwrap();
+    let v = tsftc(&["verify", "bad.json"], dir.path());
+    assert_eq!(
+        v.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&v.stdout)
+    );
+    assert!(String::from_utf8_lossy(&v.stdout).contains("NOT verified"));
+    std::fs::write(dir.path().join("junk.json"), "{}").unwrap();
+    assert_eq!(
+        tsftc(&["verify", "junk.json"], dir.path()).status.code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn infeasible_decay_rate_exits_1_and_names_the_lmi_step() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("fast.toml"),
+        "name = \"fast\"\n[controller]\ndecay = 50.0\n",
+    )
+    .unwrap();
+    let o = tsftc(&["design", "fast.toml"], dir.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("controller") && err.contains("decay") && err.contains("hint"),
+        "{err}"
+    );
+}
+
+#[test]
+fn synth_subcommands_on_raw_matrices() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = r#"{"A": [[[2, -10], [1, 0]], [[2.5, -10], [1, 0]]], "B": [[[1], [0]], [[25], [0]]], "C": [[1, 0], [0, 1]],
+                    "Bd": [[0], [1]], "Df": [[1], [0]]}"#;
+    std::fs::write(dir.path().join("tw.json"), model).unwrap();
+    let o = tsftc(
+        &[
+            "synth",
+            "controller",
+            "tw.json",
+            "--relaxation",
+            "tuan",
+            "--json",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["feasible"], true);
+    assert_eq!(v["K"].as_array().unwrap().len(), 2);
+    let o = tsftc(
+        &[
+            "synth",
+            "controller",
+            "tw.json",
+            "--decay",
+            "1000",
+            "--json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(o.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["feasible"], false);
+    let o = tsftc(
+        &[
+            "synth",
+            "observer",
+            "tw.json",
+            "--structure",
+            "injection",
+            "--disk=-10,9.8",
+            "--json",
+        ],
+        dir.path(),
+    );
+    // the open-loop plant is unstable but (A, U C) is observable through the healthy second output
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["feasible"], true);
+    assert!(v["gamma"].as_f64().unwrap() > 0.0);
+    for ev in v["error_eigenvalues"].as_array().unwrap() {
+        assert!(ev
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|z| z[0].as_f64().unwrap() < 0.0));
+    }
+    let o = tsftc(&["synth", "observer", "tw.json", "--disk=oops"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::write(dir.path().join("nob.json"), r#"{"A": [[[-1]]]}"#).unwrap();
+    let o = tsftc(&["synth", "controller", "nob.json"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("'B'"));
+}
