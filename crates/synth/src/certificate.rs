@@ -257,10 +257,7 @@ pub fn certify(
         .map_err(e)?;
     }
     prob.minimize(eta2.expr()).map_err(e)?;
-    prob.settings.tol_feas = 1e-10;
-    prob.settings.tol_gap_abs = 1e-10;
-    prob.settings.tol_gap_rel = 1e-10;
-    let sol = prob.solve().map_err(e)?;
+    let sol = crate::solve_recentred(&prob).map_err(e)?;
     let mut lmi = LmiReport::from_solution(&sol);
     lmi.lmis = vertices.len();
     if !sol.status.has_point() {

@@ -143,9 +143,11 @@ struct Solved {
     lmi: LmiReport,
 }
 
+/// One realisation of every rule's matrices: `(A_j, B_j)` for j = 1..r.
+type Scenario = (Vec<DMatrix<f64>>, Vec<DMatrix<f64>>);
+
 fn solve_at(
-    a: &[DMatrix<f64>],
-    b: &[DMatrix<f64>],
+    scenarios: &[Scenario],
     w_c: &DMatrix<f64>,
     c_r: &DMatrix<f64>,
     alpha: f64,
@@ -156,7 +158,8 @@ fn solve_at(
         step: STEP.into(),
         source,
     };
-    let (n, m, q, r) = (a[0].nrows(), b[0].ncols(), c_r.nrows(), a.len());
+    let (a0, b0) = &scenarios[0];
+    let (n, m, q, r) = (a0[0].nrows(), b0[0].ncols(), c_r.nrows(), a0.len());
     let mut prob = Problem::new();
     let qv = prob.symmetric("Q", n);
     let mv = prob.full("M", q, q);
@@ -174,44 +177,55 @@ fn solve_at(
         &mv.expr().rmul(c_r).map_err(e)?,
     )
     .map_err(e)?;
-    let g = |j: usize, k: usize| -> Result<Expr, lmi::LmiError> {
-        qe.lmul(&a[j])?
-            .add(&f[k].expr().rmul(c_r)?.lmul(&b[j])?)?
-            .he()?
-            .add(&qe.scale(2.0 * alpha))
-    };
     let mut count = 0;
-    for j in 0..r {
-        for k in 0..r {
-            let name = format!("G_{}{} ≺ 0", j + 1, k + 1);
-            match opts.relaxation {
-                Relaxation::AllPairs => {
-                    prob.negative_definite(&name, g(j, k).map_err(e)?, opts.margin)
+    for (si, (a, b)) in scenarios.iter().enumerate() {
+        let g = |j: usize, k: usize| -> Result<Expr, lmi::LmiError> {
+            qe.lmul(&a[j])?
+                .add(&f[k].expr().rmul(c_r)?.lmul(&b[j])?)?
+                .he()?
+                .add(&qe.scale(2.0 * alpha))
+        };
+        let tag = if scenarios.len() > 1 {
+            format!(" (vertex combination {})", si + 1)
+        } else {
+            String::new()
+        };
+        for j in 0..r {
+            for k in 0..r {
+                let name = format!("G_{}{} ≺ 0{tag}", j + 1, k + 1);
+                match opts.relaxation {
+                    Relaxation::AllPairs => {
+                        prob.negative_definite(&name, g(j, k).map_err(e)?, opts.margin)
+                            .map_err(e)?;
+                        count += 1;
+                    }
+                    Relaxation::Tuan if j == k => {
+                        prob.negative_definite(&name, g(j, j).map_err(e)?, opts.margin)
+                            .map_err(e)?;
+                        count += 1;
+                    }
+                    Relaxation::Tuan if j < k => {
+                        let w = 2.0 / (r as f64 - 1.0);
+                        let sum = g(j, j)
+                            .map_err(e)?
+                            .scale(w)
+                            .add(&g(j, k).map_err(e)?)
+                            .and_then(|x| x.add(&g(k, j)?))
+                            .map_err(e)?;
+                        prob.negative_definite(
+                            &format!(
+                                "(2/(r−1)) G_{0}{0} + G_{0}{1} + G_{1}{0} ≺ 0{tag}",
+                                j + 1,
+                                k + 1
+                            ),
+                            sum,
+                            opts.margin,
+                        )
                         .map_err(e)?;
-                    count += 1;
+                        count += 1;
+                    }
+                    Relaxation::Tuan => {}
                 }
-                Relaxation::Tuan if j == k => {
-                    prob.negative_definite(&name, g(j, j).map_err(e)?, opts.margin)
-                        .map_err(e)?;
-                    count += 1;
-                }
-                Relaxation::Tuan if j < k => {
-                    let w = 2.0 / (r as f64 - 1.0);
-                    let sum = g(j, j)
-                        .map_err(e)?
-                        .scale(w)
-                        .add(&g(j, k).map_err(e)?)
-                        .and_then(|x| x.add(&g(k, j)?))
-                        .map_err(e)?;
-                    prob.negative_definite(
-                        &format!("(2/(r−1)) G_{0}{0} + G_{0}{1} + G_{1}{0} ≺ 0", j + 1, k + 1),
-                        sum,
-                        opts.margin,
-                    )
-                    .map_err(e)?;
-                    count += 1;
-                }
-                Relaxation::Tuan => {}
             }
         }
     }
@@ -225,7 +239,7 @@ fn solve_at(
             .map_err(e)?;
     }
     prob.minimize(t.expr()).map_err(e)?;
-    let sol = prob.solve().map_err(e)?;
+    let sol = crate::solve_recentred(&prob).map_err(e)?;
     let mut lmi = LmiReport::from_solution(&sol);
     lmi.lmis = count;
     if !lmi.verified {
@@ -247,20 +261,63 @@ fn solve_at(
     }))
 }
 
-/// Designs the SOF PDC gains (METHOD.md §5); with `max_decay` bisects α.
+/// Designs the SOF PDC gains (METHOD.md §5) on the nominal rule matrices; with `max_decay`
+/// bisects α.
 pub fn design_controller(
     a: &[DMatrix<f64>],
     b: &[DMatrix<f64>],
     c: &DMatrix<f64>,
     opts: &ControllerOptions,
 ) -> Result<ControllerDesign, SynthError> {
+    design_controller_robust(a, b, &[], c, opts)
+}
+
+/// As [`design_controller`], with every rule's `(A_j, B_j)` ranging over its polytope
+/// `uncertain[j]` (eq. (6)): the conditions are imposed for every combination of one vertex per
+/// rule (2^r combinations for two vertices per rule). `uncertain = []`: nominal only.
+pub fn design_controller_robust(
+    a: &[DMatrix<f64>],
+    b: &[DMatrix<f64>],
+    uncertain: &[Vec<(DMatrix<f64>, DMatrix<f64>)>],
+    c: &DMatrix<f64>,
+    opts: &ControllerOptions,
+) -> Result<ControllerDesign, SynthError> {
     const STEP: &str = "controller";
     check(a, b, c, opts)?;
+    let scenarios: Vec<Scenario> = if uncertain.is_empty() {
+        vec![(a.to_vec(), b.to_vec())]
+    } else {
+        if uncertain.len() != a.len() || uncertain.iter().any(|v| v.is_empty()) {
+            return Err(SynthError::Dimension {
+                step: STEP.into(),
+                what: format!(
+                    "{} uncertainty polytopes for {} rules",
+                    uncertain.len(),
+                    a.len()
+                ),
+            });
+        }
+        let mut combos: Vec<Scenario> = vec![(Vec::new(), Vec::new())];
+        for rule in uncertain {
+            combos = combos
+                .into_iter()
+                .flat_map(|(ca, cb)| {
+                    rule.iter().map(move |(va, vb)| {
+                        let (mut na, mut nb) = (ca.clone(), cb.clone());
+                        na.push(va.clone());
+                        nb.push(vb.clone());
+                        (na, nb)
+                    })
+                })
+                .collect();
+        }
+        combos
+    };
     let (w_c, c_r) = row_rank_factor(c);
     let mut solves = 0;
     let (alpha, solved) = if opts.max_decay {
         solves += 1;
-        let Some(mut best) = solve_at(a, b, &w_c, &c_r, 0.0, opts)? else {
+        let Some(mut best) = solve_at(&scenarios, &w_c, &c_r, 0.0, opts)? else {
             return Err(SynthError::Infeasible {
                 step: STEP.into(),
                 status: "infeasible at α = 0".into(),
@@ -272,7 +329,7 @@ pub fn design_controller(
         // grow the bracket
         while solves < 40 {
             solves += 1;
-            match solve_at(a, b, &w_c, &c_r, hi, opts)? {
+            match solve_at(&scenarios, &w_c, &c_r, hi, opts)? {
                 Some(s) => {
                     best = s;
                     lo = hi;
@@ -284,7 +341,7 @@ pub fn design_controller(
         while hi - lo > 1e-3 * hi.max(1.0) && solves < 80 {
             solves += 1;
             let mid = 0.5 * (lo + hi);
-            match solve_at(a, b, &w_c, &c_r, mid, opts)? {
+            match solve_at(&scenarios, &w_c, &c_r, mid, opts)? {
                 Some(s) => {
                     best = s;
                     lo = mid
@@ -295,7 +352,7 @@ pub fn design_controller(
         (lo, best)
     } else {
         solves += 1;
-        match solve_at(a, b, &w_c, &c_r, opts.decay, opts)? {
+        match solve_at(&scenarios, &w_c, &c_r, opts.decay, opts)? {
             Some(s) => (opts.decay, s),
             None => {
                 return Err(SynthError::Infeasible {

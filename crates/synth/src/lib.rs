@@ -16,3 +16,19 @@ pub mod structure;
 
 pub use error::SynthError;
 pub use report::LmiReport;
+
+/// Solves with tight tolerances and re-centres when the f64 re-check rejects the point (the
+/// large λ² of the mismatch channels makes these problems badly scaled); the objective may
+/// grow by at most 1e-4 relative in the re-centring.
+pub(crate) fn solve_recentred(prob: &lmi::Problem) -> Result<lmi::Solution, lmi::LmiError> {
+    let mut tight = prob.clone();
+    tight.settings.tol_feas = 1e-10;
+    tight.settings.tol_gap_abs = 1e-10;
+    tight.settings.tol_gap_rel = 1e-10;
+    let sol = tight.solve_certified(1e-4)?;
+    if sol.verified() {
+        return Ok(sol);
+    }
+    let relaxed = prob.solve_certified(1e-4)?;
+    Ok(if relaxed.verified() { relaxed } else { sol })
+}

@@ -329,22 +329,6 @@ fn add_hinf_lmis(
     Ok(count)
 }
 
-/// Solves with tight tolerances and re-centres when the f64 re-check rejects the point (the
-/// large λ² of the mismatch channels makes these problems badly scaled); the objective may
-/// grow by at most 1e-6 relative in the re-centring.
-fn solve_recentred(prob: &Problem) -> Result<lmi::Solution, lmi::LmiError> {
-    let mut tight = prob.clone();
-    tight.settings.tol_feas = 1e-10;
-    tight.settings.tol_gap_abs = 1e-10;
-    tight.settings.tol_gap_rel = 1e-10;
-    let sol = tight.solve_certified(1e-6)?;
-    if sol.verified() {
-        return Ok(sol);
-    }
-    let relaxed = prob.solve_certified(1e-6)?;
-    Ok(if relaxed.verified() { relaxed } else { sol })
-}
-
 fn check_options(opts: &ObserverOptions) -> Result<(), SynthError> {
     for (name, v) in [
         ("weight_gamma", opts.weight_gamma),
@@ -450,7 +434,7 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
         .add(&lambda2.expr().scale(opts.weight_lambda))
         .map_err(&e)?;
     prob.minimize(obj).map_err(&e)?;
-    let sol = solve_recentred(&prob).map_err(&e)?;
+    let sol = crate::solve_recentred(&prob).map_err(&e)?;
     let mut lmi = LmiReport::from_solution(&sol);
     lmi.lmis = count;
     if !lmi.verified {
@@ -579,7 +563,7 @@ fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDes
         .add(&lambda2.expr().scale(opts.weight_lambda))
         .map_err(&e)?;
     prob.minimize(obj).map_err(&e)?;
-    let sol = solve_recentred(&prob).map_err(&e)?;
+    let sol = crate::solve_recentred(&prob).map_err(&e)?;
     let mut lmi = LmiReport::from_solution(&sol);
     lmi.lmis = count;
     if !lmi.verified {

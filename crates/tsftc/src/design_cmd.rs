@@ -7,7 +7,7 @@ use crate::fit_cmd::{run_fit, FitOutcome};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use synth::certificate::{certify, Certificate, Law, LoopData};
-use synth::controller::{design_controller, ControllerDesign};
+use synth::controller::{design_controller_robust, ControllerDesign};
 use synth::descriptor::Plant;
 use synth::observer::{design_observer, ObserverDesign};
 use synth::structure::{analyse, Structure};
@@ -93,7 +93,13 @@ pub fn run_design(case: &Case) -> Result<DesignOutcome, CliError> {
     let observer = design_observer(&plant, &case.observer)?;
     timings.observer_s = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
-    let controller = design_controller(&plant.a, &plant.b, &plant.c, &case.controller)?;
+    let controller = design_controller_robust(
+        &plant.a,
+        &plant.b,
+        &fit.ts.uncertain_vertices,
+        &plant.c,
+        &case.controller,
+    )?;
     timings.controller_s = t0.elapsed().as_secs_f64();
     let loop_data = LoopData {
         plant: plant.clone(),

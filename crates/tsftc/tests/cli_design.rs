@@ -177,3 +177,30 @@ fn synth_subcommands_on_raw_matrices() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("'B'"));
 }
+
+#[test]
+fn stiffness_uncertainty_multiplies_the_lmis_and_still_verifies() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("unc.toml"),
+        "name = \"unc\"\n[fit]\nstiffness_deviation = [0.1, 0.2]\n[controller]\ndecay = 0.3\n",
+    )
+    .unwrap();
+    let o = tsftc(&["design", "unc.toml", "--out", "u"], dir.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("u/design.json")).unwrap()).unwrap();
+    let counts = &d["lmi_counts"];
+    assert_eq!(counts["plant_vertices"], 4);
+    // observer: 4 plant vertices × 2 observer rules + 2 disk LMIs; controller: 2² vertex combinations × 4 pairs;
+    // certificate: 4 × 2 × 2 vertices
+    assert_eq!(
+        (
+            counts["observer"].as_u64(),
+            counts["controller"].as_u64(),
+            counts["certificate"].as_u64()
+        ),
+        (Some(10), Some(16), Some(16))
+    );
+    assert_eq!(d["certificate"]["verified"], true);
+}
