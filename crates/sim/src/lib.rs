@@ -1,1 +1,32 @@
-//! placeholder
+//! Closed-loop simulation (METHOD.md §4, §7): the observer/controller runtime (what an ECU would
+//! run: allocation-free, no I/O, no solver), plants, signals and scenarios, fixed-step RK4 and
+//! adaptive Dormand–Prince integration segmented at switch times, traces and metrics.
+//!
+//! Depends on `tsmodel` and on `synth`'s design types only.
+
+pub mod integrate;
+pub mod run;
+pub mod runtime;
+pub mod signal;
+
+use thiserror::Error;
+
+/// Simulation errors; each names its cause.
+#[derive(Debug, Error)]
+pub enum SimError {
+    /// A signal is malformed.
+    #[error("signal: {0}")]
+    Signal(String),
+    /// The scenario does not fit the model.
+    #[error("scenario: {0}")]
+    Scenario(String),
+    /// The design cannot be turned into a runtime.
+    #[error("design: {0}")]
+    Design(String),
+    /// The runtime failed (e.g. no rule fires).
+    #[error("runtime: {0}")]
+    Runtime(String),
+    /// The integration failed.
+    #[error("integration: {0}")]
+    Integration(String),
+}

@@ -1,0 +1,274 @@
+//! Integrators over a piecewise-smooth right-hand side: fixed-step classical RK4 and an adaptive
+//! Dormand–Prince 5(4), both segmented so no step ever crosses a switch time.
+//!
+//! Written here rather than taken from `ode_solvers`: the right-hand side needs the segment's
+//! interior probe time (to evaluate switching signals from the correct side), the state is a plain
+//! slice of run-time length, and both methods must share allocation-free scratch buffers.
+
+use crate::SimError;
+
+/// A right-hand side `ẇ = F(t, w)`; `probe` is a time strictly inside the current segment.
+pub trait System {
+    /// State length.
+    fn len(&self) -> usize;
+    /// Writes `F(t, w)` into `dw`.
+    fn rhs(&mut self, t: f64, probe: f64, w: &[f64], dw: &mut [f64]) -> Result<(), SimError>;
+}
+
+/// Counters of an integration.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct Stats {
+    /// Right-hand-side evaluations.
+    pub rhs_evaluations: usize,
+    /// Accepted steps.
+    pub steps: usize,
+    /// Rejected steps (adaptive only).
+    pub rejected: usize,
+}
+
+/// Scratch for the integrators (allocated once per run).
+pub struct Scratch {
+    k: [Vec<f64>; 7],
+    tmp: Vec<f64>,
+    err: Vec<f64>,
+}
+
+impl Scratch {
+    /// Buffers for a state of length `n`.
+    pub fn new(n: usize) -> Self {
+        Self {
+            k: std::array::from_fn(|_| vec![0.0; n]),
+            tmp: vec![0.0; n],
+            err: vec![0.0; n],
+        }
+    }
+}
+
+/// One classical RK4 step of size `h` from `t` (the step lies inside one segment).
+pub fn rk4_step(
+    sys: &mut impl System,
+    t: f64,
+    h: f64,
+    w: &mut [f64],
+    sc: &mut Scratch,
+    stats: &mut Stats,
+) -> Result<(), SimError> {
+    let probe = t + 0.5 * h;
+    let n = w.len();
+    let [k1, k2, k3, k4, ..] = &mut sc.k;
+    sys.rhs(t, probe, w, k1)?;
+    for i in 0..n {
+        sc.tmp[i] = w[i] + 0.5 * h * k1[i];
+    }
+    sys.rhs(t + 0.5 * h, probe, &sc.tmp, k2)?;
+    for i in 0..n {
+        sc.tmp[i] = w[i] + 0.5 * h * k2[i];
+    }
+    sys.rhs(t + 0.5 * h, probe, &sc.tmp, k3)?;
+    for i in 0..n {
+        sc.tmp[i] = w[i] + h * k3[i];
+    }
+    sys.rhs(t + h, probe, &sc.tmp, k4)?;
+    for i in 0..n {
+        w[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+    stats.rhs_evaluations += 4;
+    stats.steps += 1;
+    Ok(())
+}
+
+/// Fixed-step RK4 from `t0` to `t1` with nominal step `h`: the last step is shortened to land on
+/// `t1` (callers pass segment ends).
+pub fn rk4_segment(
+    sys: &mut impl System,
+    t0: f64,
+    t1: f64,
+    h: f64,
+    w: &mut [f64],
+    sc: &mut Scratch,
+    stats: &mut Stats,
+) -> Result<(), SimError> {
+    let steps = ((t1 - t0) / h - 1e-9).ceil().max(1.0) as usize;
+    let hh = (t1 - t0) / steps as f64;
+    for k in 0..steps {
+        rk4_step(sys, t0 + k as f64 * hh, hh, w, sc, stats)?;
+    }
+    Ok(())
+}
+
+// Dormand–Prince 5(4) tableau.
+const C: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
+const A: [[f64; 6]; 7] = [
+    [0.0; 6],
+    [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
+    [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
+    [
+        19372.0 / 6561.0,
+        -25360.0 / 2187.0,
+        64448.0 / 6561.0,
+        -212.0 / 729.0,
+        0.0,
+        0.0,
+    ],
+    [
+        9017.0 / 3168.0,
+        -355.0 / 33.0,
+        46732.0 / 5247.0,
+        49.0 / 176.0,
+        -5103.0 / 18656.0,
+        0.0,
+    ],
+    [
+        35.0 / 384.0,
+        0.0,
+        500.0 / 1113.0,
+        125.0 / 192.0,
+        -2187.0 / 6784.0,
+        11.0 / 84.0,
+    ],
+];
+const E: [f64; 7] = [
+    71.0 / 57600.0,
+    0.0,
+    -71.0 / 16695.0,
+    71.0 / 1920.0,
+    -17253.0 / 339200.0,
+    22.0 / 525.0,
+    -1.0 / 40.0,
+];
+
+/// Adaptive Dormand–Prince 5(4) from `t0` to `t1` (one smooth segment) with relative and
+/// absolute tolerances; `h` carries the step-size guess in and out.
+#[allow(clippy::too_many_arguments)]
+pub fn dp45_segment(
+    sys: &mut impl System,
+    t0: f64,
+    t1: f64,
+    rtol: f64,
+    atol: f64,
+    h: &mut f64,
+    w: &mut [f64],
+    sc: &mut Scratch,
+    stats: &mut Stats,
+) -> Result<(), SimError> {
+    let n = w.len();
+    let probe = 0.5 * (t0 + t1);
+    let mut t = t0;
+    let h_min = 1e-12 * (1.0 + t1.abs());
+    while t < t1 - 1e-14 * (1.0 + t1.abs()) {
+        let step = h.min(t1 - t);
+        // stages (no FSAL re-use: segments restart cleanly at switch times)
+        for s in 0..7 {
+            for i in 0..n {
+                let mut acc = w[i];
+                for (j, a) in A[s].iter().enumerate().take(s) {
+                    acc += step * a * sc.k[j][i];
+                }
+                sc.tmp[i] = acc;
+            }
+            let (head, tail) = sc.k.split_at_mut(s);
+            let _ = head;
+            sys.rhs(t + C[s] * step, probe, &sc.tmp, &mut tail[0])?;
+        }
+        stats.rhs_evaluations += 7;
+        // error estimate; stage 7 input (tmp) is the 5th-order solution
+        let mut err = 0.0f64;
+        for i in 0..n {
+            let e: f64 = (0..7).map(|s| E[s] * sc.k[s][i]).sum::<f64>() * step;
+            sc.err[i] = e;
+            let scale = atol + rtol * w[i].abs().max(sc.tmp[i].abs());
+            err = err.max((e / scale).abs());
+        }
+        if !err.is_finite() {
+            return Err(SimError::Integration(format!(
+                "non-finite state near t = {t:.6}"
+            )));
+        }
+        if err <= 1.0 {
+            t += step;
+            w.copy_from_slice(&sc.tmp);
+            stats.steps += 1;
+            let factor = if err == 0.0 {
+                5.0
+            } else {
+                (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+            };
+            *h = step * factor;
+        } else {
+            stats.rejected += 1;
+            *h = step * (0.9 * err.powf(-0.25)).clamp(0.1, 0.9);
+            if *h < h_min {
+                return Err(SimError::Integration(format!(
+                    "step size underflow near t = {t:.6}"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// ẋ = A x with A = [[0, 1], [−2, −0.3]]; exact solution by the matrix exponential.
+    struct Linear;
+    impl System for Linear {
+        fn len(&self) -> usize {
+            2
+        }
+        fn rhs(&mut self, _t: f64, _p: f64, w: &[f64], dw: &mut [f64]) -> Result<(), SimError> {
+            dw[0] = w[1];
+            dw[1] = -2.0 * w[0] - 0.3 * w[1];
+            Ok(())
+        }
+    }
+
+    fn exact(t: f64) -> [f64; 2] {
+        let a = nalgebra::DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -2.0, -0.3]) * t;
+        let e = a.exp();
+        [e[(0, 0)], e[(1, 0)]]
+    }
+
+    fn rk4_error(h: f64) -> f64 {
+        let mut w = [1.0, 0.0];
+        let mut sc = Scratch::new(2);
+        let mut st = Stats::default();
+        rk4_segment(&mut Linear, 0.0, 2.0, h, &mut w, &mut sc, &mut st).unwrap();
+        let x = exact(2.0);
+        (w[0] - x[0]).abs().max((w[1] - x[1]).abs())
+    }
+
+    #[test]
+    fn rk4_is_fourth_order() {
+        let ratio = rk4_error(0.02) / rk4_error(0.01);
+        assert!((ratio - 16.0).abs() < 0.8, "error ratio {ratio}");
+    }
+
+    #[test]
+    fn dp45_meets_its_tolerance() {
+        let mut w = [1.0, 0.0];
+        let mut sc = Scratch::new(2);
+        let mut st = Stats::default();
+        let mut h = 0.01;
+        dp45_segment(
+            &mut Linear,
+            0.0,
+            2.0,
+            1e-10,
+            1e-12,
+            &mut h,
+            &mut w,
+            &mut sc,
+            &mut st,
+        )
+        .unwrap();
+        let x = exact(2.0);
+        assert!(
+            (w[0] - x[0]).abs() < 1e-8 && (w[1] - x[1]).abs() < 1e-8,
+            "{w:?} vs {x:?}"
+        );
+        assert!(st.steps > 5);
+    }
+}

@@ -1,0 +1,514 @@
+//! Closed-loop runs (METHOD.md §4, §7): plant + observer/controller integrated together over a
+//! scenario, sampled traces, and the metrics of a set of runs.
+
+use crate::integrate::{dp45_segment, rk4_segment, Scratch, Stats, System};
+use crate::runtime::{Law, ObserverController};
+use crate::signal::{Compiled, Signal};
+use crate::SimError;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use tsmodel::PremiseMap;
+
+/// A plant to simulate: `ẋ = F(x, u_tot, d)`.
+pub trait Plant {
+    /// States.
+    fn n(&self) -> usize;
+    /// Writes `ẋ` into `dx`.
+    fn derivative(&self, x: &[f64], u_tot: &[f64], d: &[f64], dx: &mut [f64]);
+}
+
+/// The T–S model itself as the plant (true premise φ(x, u_tot)): separates model error from
+/// estimator error.
+pub struct TsPlant<'a, P: PremiseMap> {
+    /// The model.
+    pub model: &'a tsmodel::TsModel,
+    /// Its premise map.
+    pub premise: &'a P,
+}
+
+impl<P: PremiseMap> Plant for TsPlant<'_, P> {
+    fn n(&self) -> usize {
+        self.model.n()
+    }
+    fn derivative(&self, x: &[f64], u: &[f64], d: &[f64], dx: &mut [f64]) {
+        let mut mu = [0.0; 8];
+        let r = self.model.r().min(8);
+        let xi = self.premise.premise(x, u);
+        if self.model.rules.weights_into(xi, &mut mu[..r]).is_err() {
+            dx.iter_mut().for_each(|v| *v = f64::NAN);
+            return;
+        }
+        let n = self.model.n();
+        for i in 0..n {
+            let mut acc = 0.0;
+            for (j, &w) in mu[..r].iter().enumerate() {
+                let a = &self.model.a[j];
+                let b = &self.model.b[j];
+                acc += w
+                    * ((0..n).map(|k| a[(i, k)] * x[k]).sum::<f64>()
+                        + (0..u.len()).map(|k| b[(i, k)] * u[k]).sum::<f64>());
+            }
+            acc += (0..d.len())
+                .map(|k| self.model.bd[(i, k)] * d[k])
+                .sum::<f64>();
+            dx[i] = acc;
+        }
+    }
+}
+
+/// The scenario of a run (METHOD.md §7 for the vehicle).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Final time (s).
+    pub duration: f64,
+    /// RK4 step and sample period (s).
+    pub step: f64,
+    /// Initial plant state.
+    pub x0: Vec<f64>,
+    /// Known input (driver steer, rad), one per input.
+    pub known_input: Vec<Signal>,
+    /// Disturbance, one per channel (kN·m for the vehicle).
+    pub disturbance: Vec<Signal>,
+    /// Sensor faults, one per fault channel (columns of D_f).
+    pub faults: Vec<Signal>,
+}
+
+/// Compiled scenario.
+pub struct CompiledScenario {
+    /// Spec.
+    pub spec: Scenario,
+    known: Vec<Compiled>,
+    dist: Vec<Compiled>,
+    faults: Vec<Compiled>,
+    /// Sorted switch times inside (0, duration).
+    pub switches: Vec<f64>,
+}
+
+impl Scenario {
+    /// Validates against the model's sizes and parses the signals.
+    pub fn compile(
+        &self,
+        n: usize,
+        m: usize,
+        nd: usize,
+        s: usize,
+    ) -> Result<CompiledScenario, SimError> {
+        let bad = |w: String| Err(SimError::Scenario(w));
+        if !(self.duration.is_finite() && self.duration > 0.0) {
+            return bad(format!("duration = {} must be positive", self.duration));
+        }
+        if !(self.step.is_finite() && self.step > 0.0 && self.step <= self.duration) {
+            return bad(format!("step = {} must be in (0, duration]", self.step));
+        }
+        if self.x0.len() != n || self.x0.iter().any(|v| !v.is_finite()) {
+            return bad(format!("x0 needs {n} finite values, got {:?}", self.x0));
+        }
+        for (what, list, want) in [
+            ("known_input", &self.known_input, m),
+            ("disturbance", &self.disturbance, nd),
+            ("faults", &self.faults, s),
+        ] {
+            if list.len() != want {
+                return bad(format!("{what} needs {want} signal(s), got {}", list.len()));
+            }
+        }
+        let comp = |list: &[Signal], what: &str| -> Result<Vec<Compiled>, SimError> {
+            list.iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    s.compile()
+                        .map_err(|e| SimError::Scenario(format!("{what}[{i}]: {e}")))
+                })
+                .collect()
+        };
+        let known = comp(&self.known_input, "known_input")?;
+        let dist = comp(&self.disturbance, "disturbance")?;
+        let faults = comp(&self.faults, "faults")?;
+        let mut switches = Vec::new();
+        for s in known.iter().chain(&dist).chain(&faults) {
+            s.switch_times(&mut switches);
+        }
+        switches.retain(|&t| t > 0.0 && t < self.duration && t.is_finite());
+        switches.sort_by(f64::total_cmp);
+        switches.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        Ok(CompiledScenario {
+            spec: self.clone(),
+            known,
+            dist,
+            faults,
+            switches,
+        })
+    }
+}
+
+/// Which integrator.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind")]
+pub enum Integrator {
+    /// Fixed-step RK4 at the scenario's step.
+    Rk4,
+    /// Dormand–Prince 5(4) with tolerances; samples every `sample` seconds.
+    Dp45 { rtol: f64, atol: f64, sample: f64 },
+}
+
+/// Everything one run needs.
+pub struct LoopSetup<'a, P: Plant, M: PremiseMap> {
+    /// The plant simulated.
+    pub plant: &'a P,
+    /// Premise map for the estimate and for the true weights in traces.
+    pub premise: &'a M,
+    /// Rule base (true weights in traces).
+    pub rules: &'a tsmodel::RuleBase,
+    /// C.
+    pub c: &'a DMatrix<f64>,
+    /// D_f.
+    pub df: &'a DMatrix<f64>,
+    /// The runtime (its law decides FTC / no FTC / open loop).
+    pub runtime: ObserverController,
+    /// The scenario.
+    pub scenario: &'a CompiledScenario,
+    /// Apply the faults (false: the fault-free twin run).
+    pub with_faults: bool,
+}
+
+struct LoopSystem<'a, P: Plant, M: PremiseMap> {
+    setup: LoopSetup<'a, P, M>,
+    n: usize,
+    y: Vec<f64>,
+    f: Vec<f64>,
+    u_ext: Vec<f64>,
+    d: Vec<f64>,
+    u_tot: Vec<f64>,
+}
+
+impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
+    fn signals(&mut self, t: f64, probe: f64) {
+        let sc = self.setup.scenario;
+        for (v, s) in self.u_ext.iter_mut().zip(&sc.known) {
+            *v = s.value_probe(t, probe);
+        }
+        for (v, s) in self.d.iter_mut().zip(&sc.dist) {
+            *v = s.value_probe(t, probe);
+        }
+        for (v, s) in self.f.iter_mut().zip(&sc.faults) {
+            *v = if self.setup.with_faults {
+                s.value_probe(t, probe)
+            } else {
+                0.0
+            };
+        }
+    }
+
+    fn output(&mut self, x: &[f64]) {
+        let (c, df) = (self.setup.c, self.setup.df);
+        for i in 0..self.y.len() {
+            self.y[i] = (0..self.n).map(|k| c[(i, k)] * x[k]).sum::<f64>()
+                + (0..self.f.len())
+                    .map(|k| df[(i, k)] * self.f[k])
+                    .sum::<f64>();
+        }
+    }
+}
+
+impl<P: Plant, M: PremiseMap> System for LoopSystem<'_, P, M> {
+    fn len(&self) -> usize {
+        self.n + self.setup.runtime.state_len()
+    }
+
+    fn rhs(&mut self, t: f64, probe: f64, w: &[f64], dw: &mut [f64]) -> Result<(), SimError> {
+        self.signals(t, probe);
+        let (x, z) = w.split_at(self.n);
+        self.output(x);
+        let (dx, dz) = dw.split_at_mut(self.n);
+        self.setup
+            .runtime
+            .evaluate(self.setup.premise, z, &self.y, &self.u_ext, dz)?;
+        for (i, v) in self.u_tot.iter_mut().enumerate() {
+            *v = self.u_ext[i] + self.setup.runtime.u()[i];
+        }
+        self.setup.plant.derivative(x, &self.u_tot, &self.d, dx);
+        Ok(())
+    }
+}
+
+/// A sampled run: one row per sample, named columns.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Trace {
+    /// Column names with units.
+    pub columns: Vec<String>,
+    /// Rows.
+    pub rows: Vec<Vec<f64>>,
+    /// Integrator counters.
+    pub stats: Stats,
+}
+
+impl Trace {
+    /// Index of a column.
+    pub fn col(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c == name)
+    }
+
+    /// A column as a vector.
+    pub fn column(&self, name: &str) -> Vec<f64> {
+        self.col(name)
+            .map(|k| self.rows.iter().map(|r| r[k]).collect())
+            .unwrap_or_default()
+    }
+
+    /// CSV text.
+    pub fn to_csv(&self) -> String {
+        let mut s = self.columns.join(",");
+        s.push('\n');
+        for r in &self.rows {
+            let line: Vec<String> = r.iter().map(|v| format!("{v:.9e}")).collect();
+            s += &line.join(",");
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// Column names of a trace: `state_names` are the plant states with units.
+pub fn trace_columns(state_names: &[&str], s: usize, m: usize, nd: usize, r: usize) -> Vec<String> {
+    let mut c = vec!["t (s)".to_string()];
+    c.extend(state_names.iter().map(|n| n.to_string()));
+    c.extend(state_names.iter().map(|n| format!("{n} est")));
+    c.extend((0..s).map(|k| format!("f{} (rad/s)", k + 1)));
+    c.extend((0..s).map(|k| format!("f{} est (rad/s)", k + 1)));
+    c.extend((0..m).map(|k| format!("u{} (rad)", k + 1)));
+    c.extend((0..m).map(|k| format!("known input {} (rad)", k + 1)));
+    c.extend((0..nd).map(|k| format!("d{} (kN·m)", k + 1)));
+    c.extend((0..r).map(|k| format!("mu{} true", k + 1)));
+    c.extend((0..r).map(|k| format!("mu{} est", k + 1)));
+    c.push("premise true".into());
+    c.push("premise est".into());
+    c
+}
+
+fn sample<P: Plant, M: PremiseMap>(
+    sys: &mut LoopSystem<'_, P, M>,
+    t: f64,
+    w: &[f64],
+    dw: &mut [f64],
+) -> Result<Vec<f64>, SimError> {
+    sys.rhs(t, t, w, dw)?;
+    let n = sys.n;
+    let rt = &sys.setup.runtime;
+    let mut row = vec![t];
+    row.extend_from_slice(&w[..n]);
+    row.extend_from_slice(&rt.xhat()[..n]);
+    row.extend_from_slice(&sys.f);
+    row.extend_from_slice(rt.fhat());
+    row.extend_from_slice(rt.u());
+    row.extend_from_slice(&sys.u_ext);
+    row.extend_from_slice(&sys.d);
+    let xi_true = sys.setup.premise.premise(&w[..n], &sys.u_tot);
+    let mu_true = sys
+        .setup
+        .rules
+        .weights(xi_true)
+        .unwrap_or_else(|_| vec![f64::NAN; rt.mu().len()]);
+    row.extend_from_slice(&mu_true);
+    row.extend_from_slice(rt.mu());
+    let xi_est = sys.setup.premise.premise(&rt.xhat()[..n], &sys.u_tot);
+    row.push(xi_true);
+    row.push(xi_est);
+    Ok(row)
+}
+
+/// Runs one closed loop over the scenario and returns the sampled trace.
+pub fn simulate<P: Plant, M: PremiseMap>(
+    setup: LoopSetup<'_, P, M>,
+    integrator: Integrator,
+    columns: Vec<String>,
+) -> Result<Trace, SimError> {
+    let n = setup.plant.n();
+    let (p, s) = setup.df.shape();
+    let m = setup.scenario.known.len();
+    let nd = setup.scenario.dist.len();
+    let ne = setup.runtime.state_len();
+    let scenario = setup.scenario;
+    let mut sys = LoopSystem {
+        setup,
+        n,
+        y: vec![0.0; p],
+        f: vec![0.0; s],
+        u_ext: vec![0.0; m],
+        d: vec![0.0; nd],
+        u_tot: vec![0.0; m],
+    };
+    let mut w = vec![0.0; n + ne];
+    w[..n].copy_from_slice(&scenario.spec.x0);
+    let mut dw = vec![0.0; n + ne];
+    let mut sc = Scratch::new(n + ne);
+    let mut stats = Stats::default();
+    let duration = scenario.spec.duration;
+    let period = match integrator {
+        Integrator::Rk4 => scenario.spec.step,
+        Integrator::Dp45 { sample, .. } => sample,
+    };
+    let samples = (duration / period).round() as usize;
+    let mut rows = Vec::with_capacity(samples + 1);
+    rows.push(sample(&mut sys, 0.0, &w, &mut dw)?);
+    let mut h_guess = 1e-3;
+    let mut t = 0.0;
+    let mut switch_idx = 0;
+    for k in 1..=samples {
+        let t_sample = (k as f64 * period).min(duration);
+        // segment [t, t_sample] split at switch times
+        while t < t_sample - 1e-12 {
+            while switch_idx < scenario.switches.len() && scenario.switches[switch_idx] <= t + 1e-12
+            {
+                switch_idx += 1;
+            }
+            let seg_end = match scenario.switches.get(switch_idx) {
+                Some(&sw) if sw < t_sample - 1e-12 => sw,
+                _ => t_sample,
+            };
+            match integrator {
+                Integrator::Rk4 => rk4_segment(
+                    &mut sys,
+                    t,
+                    seg_end,
+                    scenario.spec.step,
+                    &mut w,
+                    &mut sc,
+                    &mut stats,
+                )?,
+                Integrator::Dp45 { rtol, atol, .. } => dp45_segment(
+                    &mut sys,
+                    t,
+                    seg_end,
+                    rtol,
+                    atol,
+                    &mut h_guess,
+                    &mut w,
+                    &mut sc,
+                    &mut stats,
+                )?,
+            }
+            t = seg_end;
+        }
+        t = t_sample;
+        if w.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::Integration(format!(
+                "the state became non-finite by t = {t:.3} s"
+            )));
+        }
+        rows.push(sample(&mut sys, t, &w, &mut dw)?);
+    }
+    Ok(Trace {
+        columns,
+        rows,
+        stats,
+    })
+}
+
+/// RMS and max of a signal.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RmsMax {
+    /// Root mean square.
+    pub rms: f64,
+    /// Max |value|.
+    pub max: f64,
+}
+
+impl RmsMax {
+    /// Of a series.
+    pub fn of(v: impl Iterator<Item = f64>) -> Self {
+        let (mut ss, mut mx, mut n) = (0.0, 0.0f64, 0usize);
+        for x in v {
+            ss += x * x;
+            mx = mx.max(x.abs());
+            n += 1;
+        }
+        Self {
+            rms: if n > 0 { (ss / n as f64).sqrt() } else { 0.0 },
+            max: mx,
+        }
+    }
+}
+
+/// Metrics of one run, keyed `est_err_<state>`, `fault_err_<k>`, `dev_<state>`, `u`.
+pub fn metrics(
+    trace: &Trace,
+    reference: &Trace,
+    state_keys: &[&str],
+    state_cols: &[&str],
+    s: usize,
+) -> BTreeMap<String, RmsMax> {
+    let mut out = BTreeMap::new();
+    for (key, col) in state_keys.iter().zip(state_cols) {
+        let (x, xh) = (trace.column(col), trace.column(&format!("{col} est")));
+        out.insert(
+            format!("est_err_{key}"),
+            RmsMax::of(x.iter().zip(&xh).map(|(a, b)| b - a)),
+        );
+        let xr = reference.column(col);
+        out.insert(
+            format!("dev_{key}"),
+            RmsMax::of(x.iter().zip(&xr).map(|(a, b)| a - b)),
+        );
+    }
+    for k in 0..s {
+        let (f, fh) = (
+            trace.column(&format!("f{} (rad/s)", k + 1)),
+            trace.column(&format!("f{} est (rad/s)", k + 1)),
+        );
+        out.insert(
+            format!("fault_err_{}", k + 1),
+            RmsMax::of(f.iter().zip(&fh).map(|(a, b)| b - a)),
+        );
+    }
+    out.insert("u".into(), RmsMax::of(trace.column("u1 (rad)").into_iter()));
+    out
+}
+
+/// Premise statistics of a run.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct PremiseStats {
+    /// max of the true premise.
+    pub max_premise: f64,
+    /// min of μ_1 (true).
+    pub min_mu1: f64,
+    /// max |μ_1(ξ) − μ_1(ξ̂)|.
+    pub max_mu1_mismatch: f64,
+}
+
+/// Premise statistics from a trace.
+pub fn premise_stats(trace: &Trace) -> PremiseStats {
+    let xi = trace.column("premise true");
+    let mu = trace.column("mu1 true");
+    let muh = trace.column("mu1 est");
+    PremiseStats {
+        max_premise: xi.iter().copied().fold(0.0, f64::max),
+        min_mu1: mu.iter().copied().fold(1.0, f64::min),
+        max_mu1_mismatch: mu
+            .iter()
+            .zip(&muh)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max),
+    }
+}
+
+/// The law of a run name.
+pub fn run_law(name: &str) -> (Law, bool) {
+    match name {
+        "ftc_faults" => (Law::Ftc, true),
+        "ftc_faultfree" => (Law::Ftc, false),
+        "noftc_faults" => (Law::NoFtc, true),
+        "noftc_faultfree" => (Law::NoFtc, false),
+        _ => (Law::OpenLoop, true),
+    }
+}
+
+/// The five runs of a case, in report order.
+pub const RUNS: [&str; 5] = [
+    "ftc_faults",
+    "ftc_faultfree",
+    "noftc_faults",
+    "noftc_faultfree",
+    "open_loop",
+];

@@ -1,0 +1,441 @@
+//! Signal vocabulary for scenarios (driver steer, disturbance, sensor faults). A closed set, so an
+//! enum; formulas are parsed once (exmex) and evaluated fast.
+
+use crate::SimError;
+use serde::{Deserialize, Serialize};
+
+/// One end of an interval.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum End {
+    /// The end point belongs to the interval.
+    Closed,
+    /// It does not.
+    Open,
+}
+
+/// One piece of a piecewise signal: `signal` on the interval from `from` to `to`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Piece {
+    /// Start time (s).
+    pub from: f64,
+    /// End time (s).
+    pub to: f64,
+    /// Is `from` included (default closed).
+    #[serde(default = "closed")]
+    pub from_end: End,
+    /// Is `to` included (default open).
+    #[serde(default = "open")]
+    pub to_end: End,
+    /// The value on the interval.
+    pub signal: Box<Signal>,
+}
+
+fn closed() -> End {
+    End::Closed
+}
+fn open() -> End {
+    End::Open
+}
+
+/// A scalar signal of time.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Signal {
+    /// A constant.
+    Constant { value: f64 },
+    /// `before` until `at`, `after` from `at` on.
+    Step { at: f64, before: f64, after: f64 },
+    /// `slope · (t − from)` for t ≥ from, else 0.
+    Ramp { from: f64, slope: f64 },
+    /// `amplitude · sin(2π f (t − on))` on [on, off], faded in and out by raised-cosine ramps of
+    /// `ramp` seconds at both ends.
+    Sine {
+        amplitude: f64,
+        frequency_hz: f64,
+        on: f64,
+        off: f64,
+        ramp: f64,
+    },
+    /// `level` on [start + ramp, end − ramp] with linear ramps from 0 at `start` and to 0 at `end`.
+    Trapezoid {
+        level: f64,
+        start: f64,
+        end: f64,
+        ramp: f64,
+    },
+    /// Pieces; zero outside every piece (the first piece containing t wins).
+    Piecewise { pieces: Vec<Piece> },
+    /// A formula in t, e.g. `0.3*sin(t+2)*exp(t/5)`.
+    Formula { expr: String },
+    /// Sum of signals.
+    Sum { terms: Vec<Signal> },
+}
+
+/// A signal ready to evaluate: formulas parsed once.
+#[derive(Clone, Debug)]
+pub enum Compiled {
+    /// See [`Signal::Constant`].
+    Constant(f64),
+    /// See [`Signal::Step`].
+    Step { at: f64, before: f64, after: f64 },
+    /// See [`Signal::Ramp`].
+    Ramp { from: f64, slope: f64 },
+    /// See [`Signal::Sine`].
+    Sine {
+        amplitude: f64,
+        omega: f64,
+        on: f64,
+        off: f64,
+        ramp: f64,
+    },
+    /// See [`Signal::Trapezoid`].
+    Trapezoid {
+        level: f64,
+        start: f64,
+        end: f64,
+        ramp: f64,
+    },
+    /// See [`Signal::Piecewise`].
+    Piecewise(Vec<(f64, f64, End, End, Compiled)>),
+    /// See [`Signal::Formula`]; `uses_t`: the formula has the variable t.
+    Formula {
+        expr: exmex::FlatEx<f64>,
+        uses_t: bool,
+    },
+    /// See [`Signal::Sum`].
+    Sum(Vec<Compiled>),
+}
+
+fn finite(what: &str, vals: &[f64]) -> Result<(), SimError> {
+    if vals.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(SimError::Signal(format!("{what}: non-finite parameter")))
+    }
+}
+
+impl Signal {
+    /// Validates and parses.
+    pub fn compile(&self) -> Result<Compiled, SimError> {
+        Ok(match self {
+            Signal::Constant { value } => {
+                finite("constant", &[*value])?;
+                Compiled::Constant(*value)
+            }
+            Signal::Step { at, before, after } => {
+                finite("step", &[*at, *before, *after])?;
+                Compiled::Step {
+                    at: *at,
+                    before: *before,
+                    after: *after,
+                }
+            }
+            Signal::Ramp { from, slope } => {
+                finite("ramp", &[*from, *slope])?;
+                Compiled::Ramp {
+                    from: *from,
+                    slope: *slope,
+                }
+            }
+            Signal::Sine {
+                amplitude,
+                frequency_hz,
+                on,
+                off,
+                ramp,
+            } => {
+                finite("sine", &[*amplitude, *frequency_hz, *on, *off, *ramp])?;
+                if off < on || *ramp < 0.0 || 2.0 * ramp > off - on {
+                    return Err(SimError::Signal(format!("sine: needs on ≤ off and 0 ≤ 2·ramp ≤ off − on (on {on}, off {off}, ramp {ramp})")));
+                }
+                Compiled::Sine {
+                    amplitude: *amplitude,
+                    omega: 2.0 * std::f64::consts::PI * frequency_hz,
+                    on: *on,
+                    off: *off,
+                    ramp: *ramp,
+                }
+            }
+            Signal::Trapezoid {
+                level,
+                start,
+                end,
+                ramp,
+            } => {
+                finite("trapezoid", &[*level, *start, *end, *ramp])?;
+                if end < start || *ramp < 0.0 || 2.0 * ramp > end - start {
+                    return Err(SimError::Signal(format!("trapezoid: needs start ≤ end and 0 ≤ 2·ramp ≤ end − start (start {start}, end {end}, ramp {ramp})")));
+                }
+                Compiled::Trapezoid {
+                    level: *level,
+                    start: *start,
+                    end: *end,
+                    ramp: *ramp,
+                }
+            }
+            Signal::Piecewise { pieces } => {
+                let mut out = Vec::with_capacity(pieces.len());
+                for (i, p) in pieces.iter().enumerate() {
+                    finite(&format!("piece {i}"), &[p.from, p.to])?;
+                    if p.to < p.from {
+                        return Err(SimError::Signal(format!(
+                            "piece {i}: from {} is after to {}",
+                            p.from, p.to
+                        )));
+                    }
+                    out.push((p.from, p.to, p.from_end, p.to_end, p.signal.compile()?));
+                }
+                Compiled::Piecewise(out)
+            }
+            Signal::Formula { expr } => {
+                use exmex::Express;
+                let parsed = exmex::parse::<f64>(expr)
+                    .map_err(|e| SimError::Signal(format!("formula '{expr}': {e}")))?;
+                let names = parsed.var_names().to_vec();
+                if names.iter().any(|n| n != "t") {
+                    return Err(SimError::Signal(format!(
+                        "formula '{expr}': only the variable t is allowed, found {names:?}"
+                    )));
+                }
+                Compiled::Formula {
+                    uses_t: !names.is_empty(),
+                    expr: parsed,
+                }
+            }
+            Signal::Sum { terms } => Compiled::Sum(
+                terms
+                    .iter()
+                    .map(Signal::compile)
+                    .collect::<Result<_, _>>()?,
+            ),
+        })
+    }
+}
+
+fn raised_cosine(x: f64) -> f64 {
+    0.5 - 0.5 * (std::f64::consts::PI * x.clamp(0.0, 1.0)).cos()
+}
+
+impl Compiled {
+    /// Value at `t`, with interval membership decided at `probe` (normally `probe = t`; an
+    /// integrator passes a time strictly inside its current step segment, so a step that ends
+    /// on a switch time sees the value from inside the segment — the left or right limit).
+    #[inline]
+    pub fn value_probe(&self, t: f64, probe: f64) -> f64 {
+        match self {
+            Compiled::Constant(v) => *v,
+            Compiled::Step { at, before, after } => {
+                if probe >= *at {
+                    *after
+                } else {
+                    *before
+                }
+            }
+            Compiled::Ramp { from, slope } => {
+                if probe >= *from {
+                    slope * (t - from)
+                } else {
+                    0.0
+                }
+            }
+            Compiled::Sine {
+                amplitude,
+                omega,
+                on,
+                off,
+                ramp,
+            } => {
+                if probe < *on || probe > *off {
+                    return 0.0;
+                }
+                let env = if *ramp > 0.0 {
+                    raised_cosine((t - on) / ramp).min(raised_cosine((off - t) / ramp))
+                } else {
+                    1.0
+                };
+                amplitude * env * (omega * (t - on)).sin()
+            }
+            Compiled::Trapezoid {
+                level,
+                start,
+                end,
+                ramp,
+            } => {
+                if probe < *start || probe > *end {
+                    return 0.0;
+                }
+                let env = if *ramp > 0.0 {
+                    ((t - start) / ramp).min((end - t) / ramp).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                level * env
+            }
+            Compiled::Piecewise(pieces) => {
+                for (from, to, fe, te, s) in pieces {
+                    let after_from = probe > *from || (probe == *from && *fe == End::Closed);
+                    let before_to = probe < *to || (probe == *to && *te == End::Closed);
+                    if after_from && before_to {
+                        return s.value_probe(t, probe);
+                    }
+                }
+                0.0
+            }
+            Compiled::Formula { expr, uses_t } => {
+                use exmex::Express;
+                let r = if *uses_t {
+                    expr.eval(&[t])
+                } else {
+                    expr.eval(&[])
+                };
+                r.unwrap_or(f64::NAN)
+            }
+            Compiled::Sum(terms) => terms.iter().map(|s| s.value_probe(t, probe)).sum(),
+        }
+    }
+
+    /// Value at `t` with the interval ends exactly as written.
+    #[inline]
+    pub fn value(&self, t: f64) -> f64 {
+        self.value_probe(t, t)
+    }
+
+    /// Times where the signal (or its derivative) may jump: integrators put step edges there.
+    pub fn switch_times(&self, out: &mut Vec<f64>) {
+        match self {
+            Compiled::Constant(_) | Compiled::Formula { .. } => {}
+            Compiled::Step { at, .. } => out.push(*at),
+            Compiled::Ramp { from, .. } => out.push(*from),
+            Compiled::Sine { on, off, ramp, .. } => out.extend([*on, on + ramp, off - ramp, *off]),
+            Compiled::Trapezoid {
+                start, end, ramp, ..
+            } => out.extend([*start, start + ramp, end - ramp, *end]),
+            Compiled::Piecewise(pieces) => {
+                for (from, to, _, _, s) in pieces {
+                    out.extend([*from, *to]);
+                    s.switch_times(out);
+                }
+            }
+            Compiled::Sum(terms) => terms.iter().for_each(|s| s.switch_times(out)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn f1() -> Compiled {
+        Signal::Piecewise {
+            pieces: vec![Piece {
+                from: 3.0,
+                to: 10.0,
+                from_end: End::Closed,
+                to_end: End::Closed,
+                signal: Box::new(Signal::Formula {
+                    expr: "0.3*sin(t+2)*exp(t/5)".into(),
+                }),
+            }],
+        }
+        .compile()
+        .unwrap()
+    }
+
+    #[test]
+    fn fault_41_interval_ends_are_as_written() {
+        let f = f1();
+        let closed_form = |t: f64| 0.3 * (t + 2.0).sin() * (t / 5.0).exp();
+        assert_eq!(f.value(2.999_999), 0.0);
+        assert!((f.value(3.0) - closed_form(3.0)).abs() < 1e-15);
+        assert!((f.value(10.0) - closed_form(10.0)).abs() < 1e-14);
+        assert_eq!(f.value(10.000_001), 0.0);
+        for k in 0..100 {
+            let t = 3.0 + 0.07 * k as f64;
+            assert!((f.value(t) - closed_form(t)).abs() < 1e-14);
+        }
+        let f2 = Signal::Piecewise {
+            pieces: vec![
+                Piece {
+                    from: 12.0,
+                    to: 15.0,
+                    from_end: End::Closed,
+                    to_end: End::Open,
+                    signal: Box::new(Signal::Formula {
+                        expr: "0.1*(t-1)".into(),
+                    }),
+                },
+                Piece {
+                    from: 15.0,
+                    to: 18.0,
+                    from_end: End::Closed,
+                    to_end: End::Open,
+                    signal: Box::new(Signal::Formula {
+                        expr: "0.01*(t-1)".into(),
+                    }),
+                },
+            ],
+        }
+        .compile()
+        .unwrap();
+        assert!((f2.value(12.0) - 1.1).abs() < 1e-15);
+        assert!((f2.value(15.0) - 0.14).abs() < 1e-15);
+        assert!((f2.value(14.999_999) - 0.1 * 13.999_999).abs() < 1e-12);
+        assert_eq!(f2.value(18.0), 0.0);
+        // an integrator step ending at t = 15 sees the left limit when probing inside it
+        assert!((f2.value_probe(15.0, 14.9995) - 1.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn sine_with_ramps_and_trapezoid() {
+        let s = Signal::Sine {
+            amplitude: 0.04,
+            frequency_hz: 0.25,
+            on: 1.0,
+            off: 19.0,
+            ramp: 1.0,
+        }
+        .compile()
+        .unwrap();
+        assert_eq!(s.value(0.5), 0.0);
+        assert!(
+            (s.value(10.0) - 0.04 * (2.0 * std::f64::consts::PI * 0.25 * 9.0).sin()).abs() < 1e-15
+        );
+        let z = Signal::Trapezoid {
+            level: 1.5,
+            start: 5.0,
+            end: 7.0,
+            ramp: 0.5,
+        }
+        .compile()
+        .unwrap();
+        assert_eq!(
+            (z.value(5.0), z.value(5.25), z.value(6.0), z.value(7.5)),
+            (0.0, 0.75, 1.5, 0.0)
+        );
+    }
+
+    #[test]
+    fn bad_signals_are_rejected() {
+        assert!(Signal::Formula {
+            expr: "sin(".into()
+        }
+        .compile()
+        .is_err());
+        assert!(Signal::Formula {
+            expr: "x + t".into()
+        }
+        .compile()
+        .is_err());
+        assert!(Signal::Trapezoid {
+            level: 1.0,
+            start: 2.0,
+            end: 1.0,
+            ramp: 0.1
+        }
+        .compile()
+        .is_err());
+        assert!(Signal::Constant { value: f64::NAN }.compile().is_err());
+    }
+}
