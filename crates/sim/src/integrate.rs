@@ -10,7 +10,7 @@ use crate::SimError;
 /// A right-hand side `ẇ = F(t, w)`; `probe` is a time strictly inside the current segment.
 pub trait System {
     /// State length.
-    fn len(&self) -> usize;
+    fn state_len(&self) -> usize;
     /// Writes `F(t, w)` into `dw`.
     fn rhs(&mut self, t: f64, probe: f64, w: &[f64], dw: &mut [f64]) -> Result<(), SimError>;
 }
@@ -215,7 +215,7 @@ mod tests {
     /// ẋ = A x with A = [[0, 1], [−2, −0.3]]; exact solution by the matrix exponential.
     struct Linear;
     impl System for Linear {
-        fn len(&self) -> usize {
+        fn state_len(&self) -> usize {
             2
         }
         fn rhs(&mut self, _t: f64, _p: f64, w: &[f64], dw: &mut [f64]) -> Result<(), SimError> {

@@ -213,7 +213,7 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
 }
 
 impl<P: Plant, M: PremiseMap> System for LoopSystem<'_, P, M> {
-    fn len(&self) -> usize {
+    fn state_len(&self) -> usize {
         self.n + self.setup.runtime.state_len()
     }
 

@@ -41,7 +41,7 @@ impl Default for CertificateSection {
 }
 
 /// A whole case.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Case {
     /// Short name; the default output directory is `./tsftc-out/<name>/`.
@@ -70,6 +70,21 @@ pub struct Case {
     /// Certificate (METHOD.md §6).
     #[serde(default)]
     pub certificate: CertificateSection,
+    /// The simulated scenario; absent: the paper's (METHOD.md §7) for the case's sensors.
+    #[serde(default)]
+    pub scenario: Option<sim::run::Scenario>,
+    /// Plant and integrator of the simulation.
+    #[serde(default)]
+    pub simulation: crate::sim_cmd::SimulationSection,
+}
+
+impl Case {
+    /// The scenario to simulate.
+    pub fn scenario(&self) -> sim::run::Scenario {
+        self.scenario
+            .clone()
+            .unwrap_or_else(|| crate::sim_cmd::paper_scenario(self.model.sensors))
+    }
 }
 
 /// The embedded cases: `(name, TOML text)`.

@@ -10,6 +10,7 @@ mod error;
 mod fit_cmd;
 mod model_file;
 mod output;
+mod sim_cmd;
 mod synth_cmd;
 
 use clap::{Parser, Subcommand};
@@ -56,6 +57,20 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Print design.json on stdout instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Closed-loop simulations (FTC / no FTC, with / without faults, u = 0), traces and Figs 3–6.
+    Simulate {
+        /// Case file (TOML) or the name of an embedded case (default: vehicle-paper).
+        case: Option<String>,
+        /// A design.json to simulate (default: design first).
+        #[arg(long)]
+        design: Option<PathBuf>,
+        /// Output directory (default ./tsftc-out/<case-name>/); files go directly into it.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print metrics.json on stdout.
         #[arg(long)]
         json: bool,
     },
@@ -170,6 +185,65 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
         }
         Command::Synth(cmd) => synth_cmd::run(cmd),
+        Command::Simulate {
+            case,
+            design,
+            out,
+            json,
+        } => {
+            let case = case::Case::load(case.as_deref())?;
+            let (fit, design) = match design {
+                Some(path) => {
+                    let text = std::fs::read_to_string(&path).map_err(|e| {
+                        CliError::Input(format!("{}: cannot read: {e}", path.display()))
+                    })?;
+                    let d: design_cmd::DesignFile = serde_json::from_str(&text).map_err(|e| {
+                        CliError::Input(format!("{}: not a design file: {e}", path.display()))
+                    })?;
+                    (fit_cmd::run_fit(&case)?, d)
+                }
+                None => {
+                    let o = design_cmd::run_design(&case)?;
+                    (o.fit, o.design)
+                }
+            };
+            let outcome = sim_cmd::run_all(
+                &case,
+                &design,
+                &fit.vehicle,
+                &fit.ts.fitted,
+                &case.scenario(),
+            )?;
+            let dir = output::out_dir(out, &case.name)?;
+            let traces = dir.join("traces");
+            std::fs::create_dir_all(&traces)
+                .map_err(|e| CliError::Input(format!("{}: {e}", traces.display())))?;
+            for (name, trace) in &outcome.traces {
+                output::write(
+                    &traces.join(format!("{name}.csv")),
+                    trace.to_csv().as_bytes(),
+                )?;
+            }
+            for fig in sim_cmd::figures(&outcome, fit.ts.fitted.s()) {
+                output::figure(&fig, &dir)?;
+            }
+            let metrics = sim_cmd::MetricsFile {
+                case: &case.name,
+                plant: case.simulation.plant,
+                integrator: case.simulation.integrator,
+                simulations: &outcome.runs,
+                ftc_fault_invariance: outcome.ftc_fault_invariance,
+            };
+            let text = to_json(&metrics)?;
+            output::write(&dir.join("metrics.json"), text.as_bytes())?;
+            if json {
+                println!("{text}");
+            } else {
+                print!("{}", sim_cmd::summary(&outcome));
+                println!("wrote {}", dir.display());
+            }
+            Ok(())
+        }
         Command::Verify { design, json } => {
             let text = std::fs::read_to_string(&design)
                 .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", design.display())))?;

@@ -1,0 +1,475 @@
+//! `tsftc simulate`: the paper's §4 experiment on the NONLINEAR vehicle (or the T–S model as the
+//! plant) with the design's observer and laws: FTC and no-FTC, each with and without faults, and
+//! u = 0; traces (CSV), metrics (JSON) and Figs 3–6.
+
+use crate::case::Case;
+use crate::design_cmd::DesignFile;
+use crate::error::CliError;
+use report::{Figure, LineStyle, Panel, Series};
+use serde::{Deserialize, Serialize};
+use sim::run::{
+    metrics, premise_stats, run_law, simulate, trace_columns, Integrator, LoopSetup, Plant,
+    PremiseStats, RmsMax, Scenario, Trace, TsPlant, RUNS,
+};
+use sim::runtime::ObserverController;
+use sim::signal::{End, Piece, Signal};
+use std::collections::BTreeMap;
+use vehicle::{Sensors, SingleTrack};
+
+/// `[simulation]`: which plant and integrator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationSection {
+    /// "nonlinear" (the single-track model with magic-formula tyres) or "ts" (the T–S model).
+    pub plant: PlantChoice,
+    /// Integrator.
+    pub integrator: IntegratorChoice,
+    /// Relative tolerance of the adaptive integrator.
+    pub rtol: f64,
+}
+
+impl Default for SimulationSection {
+    fn default() -> Self {
+        Self {
+            plant: PlantChoice::Nonlinear,
+            integrator: IntegratorChoice::Rk4,
+            rtol: 1e-9,
+        }
+    }
+}
+
+/// Plant choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlantChoice {
+    /// Nonlinear vehicle.
+    Nonlinear,
+    /// The T–S model itself.
+    Ts,
+}
+
+/// Integrator choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntegratorChoice {
+    /// Fixed-step RK4 at the scenario step.
+    Rk4,
+    /// Dormand–Prince 5(4) at `rtol`, sampled at the scenario step.
+    Dp45,
+}
+
+fn piece(from: f64, to: f64, to_end: End, expr: &str) -> Piece {
+    Piece {
+        from,
+        to,
+        from_end: End::Closed,
+        to_end,
+        signal: Box::new(Signal::Formula { expr: expr.into() }),
+    }
+}
+
+/// The paper's scenario (METHOD.md §7): steer sine, disturbance trapezoids, faults (41).
+pub fn paper_scenario(sensors: Sensors) -> Scenario {
+    let f1 = Signal::Piecewise {
+        pieces: vec![piece(3.0, 10.0, End::Closed, "0.3*sin(t+2)*exp(t/5)")],
+    };
+    let f2 = Signal::Piecewise {
+        pieces: vec![
+            piece(12.0, 15.0, End::Open, "0.1*(t-1)"),
+            piece(15.0, 18.0, End::Open, "0.01*(t-1)"),
+        ],
+    };
+    let faults = match sensors {
+        Sensors::PaperTwoGyros => vec![f1, f2],
+        Sensors::RedundantGyro1 => vec![Signal::Sum {
+            terms: vec![f1, f2],
+        }],
+    };
+    Scenario {
+        duration: 20.0,
+        step: 1e-3,
+        x0: vec![0.01, 0.05],
+        known_input: vec![Signal::Sine {
+            amplitude: 0.04,
+            frequency_hz: 0.25,
+            on: 1.0,
+            off: 19.0,
+            ramp: 1.0,
+        }],
+        disturbance: vec![Signal::Sum {
+            terms: vec![
+                Signal::Trapezoid {
+                    level: 1.5,
+                    start: 5.0,
+                    end: 7.0,
+                    ramp: 0.5,
+                },
+                Signal::Trapezoid {
+                    level: -1.0,
+                    start: 13.0,
+                    end: 14.0,
+                    ramp: 0.25,
+                },
+            ],
+        }],
+        faults,
+    }
+}
+
+/// The nonlinear vehicle as a simulation plant.
+pub struct VehiclePlant<'a>(pub &'a SingleTrack);
+
+impl Plant for VehiclePlant<'_> {
+    fn n(&self) -> usize {
+        2
+    }
+    fn derivative(&self, x: &[f64], u: &[f64], d: &[f64], dx: &mut [f64]) {
+        let r = self.0.derivatives([x[0], x[1]], u[0], d[0]);
+        dx[0] = r[0];
+        dx[1] = r[1];
+    }
+}
+
+/// One run's outcome.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunSummary {
+    /// Metrics keyed as in summary.json.
+    #[serde(flatten)]
+    pub metrics: BTreeMap<String, RmsMax>,
+    /// Premise statistics.
+    pub premise: PremiseStats,
+    /// Right-hand-side evaluations.
+    pub rhs_evaluations: usize,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+/// Everything `simulate` produces.
+pub struct SimOutcome {
+    /// Traces per run, in [`RUNS`] order.
+    pub traces: Vec<(String, Trace)>,
+    /// Metrics per run.
+    pub runs: BTreeMap<String, RunSummary>,
+    /// max |u_ftc_faults − u_ftc_faultfree| and the same for x̂ (the §3a property).
+    pub ftc_fault_invariance: [f64; 2],
+}
+
+const STATE_KEYS: [&str; 2] = ["beta", "r"];
+const STATE_COLS: [&str; 2] = ["beta (rad)", "r (rad/s)"];
+
+/// Runs the five runs of a case with a design.
+pub fn run_all(
+    case: &Case,
+    design: &DesignFile,
+    vehicle: &SingleTrack,
+    ts: &tsmodel::TsModel,
+    scenario: &Scenario,
+) -> Result<SimOutcome, CliError> {
+    let (n, m, nd, s) = (ts.n(), ts.m(), ts.nd(), ts.s());
+    let compiled = scenario
+        .compile(n, m, nd, s)
+        .map_err(|e| CliError::Input(format!("case '{}': [scenario] {e}", case.name)))?;
+    let columns = trace_columns(&STATE_COLS, s, m, nd, ts.r());
+    let integrator = match case.simulation.integrator {
+        IntegratorChoice::Rk4 => Integrator::Rk4,
+        IntegratorChoice::Dp45 => Integrator::Dp45 {
+            rtol: case.simulation.rtol,
+            atol: 1e-12,
+            sample: scenario.step,
+        },
+    };
+    let mut traces = Vec::new();
+    let mut seconds = BTreeMap::new();
+    for name in RUNS {
+        let (law, with_faults) = run_law(name);
+        let runtime =
+            ObserverController::new(&design.observer, &design.controller, &ts.rules, &ts.df, law)
+                .map_err(|e| CliError::Failed(e.to_string()))?;
+        let started = std::time::Instant::now();
+        let fail = |e: sim::SimError| CliError::Failed(format!("simulation '{name}': {e}"));
+        let trace = match case.simulation.plant {
+            PlantChoice::Nonlinear => {
+                let plant = VehiclePlant(vehicle);
+                let setup = LoopSetup {
+                    plant: &plant,
+                    premise: vehicle,
+                    rules: &ts.rules,
+                    c: &ts.c,
+                    df: &ts.df,
+                    runtime,
+                    scenario: &compiled,
+                    with_faults,
+                };
+                simulate(setup, integrator, columns.clone()).map_err(fail)?
+            }
+            PlantChoice::Ts => {
+                let plant = TsPlant {
+                    model: ts,
+                    premise: vehicle,
+                };
+                let setup = LoopSetup {
+                    plant: &plant,
+                    premise: vehicle,
+                    rules: &ts.rules,
+                    c: &ts.c,
+                    df: &ts.df,
+                    runtime,
+                    scenario: &compiled,
+                    with_faults,
+                };
+                simulate(setup, integrator, columns.clone()).map_err(fail)?
+            }
+        };
+        seconds.insert(name.to_string(), started.elapsed().as_secs_f64());
+        traces.push((name.to_string(), trace));
+    }
+    let reference = traces[1].1.clone(); // ftc_faultfree
+    let mut runs = BTreeMap::new();
+    for (name, trace) in &traces {
+        runs.insert(
+            name.clone(),
+            RunSummary {
+                metrics: metrics(trace, &reference, &STATE_KEYS, &STATE_COLS, s),
+                premise: premise_stats(trace),
+                rhs_evaluations: trace.stats.rhs_evaluations,
+                seconds: seconds[name],
+            },
+        );
+    }
+    let diff = |col: &str| {
+        let (a, b) = (traces[0].1.column(col), traces[1].1.column(col));
+        a.iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    let ftc_fault_invariance = [
+        diff("u1 (rad)"),
+        diff("beta (rad) est").max(diff("r (rad/s) est")),
+    ];
+    Ok(SimOutcome {
+        traces,
+        runs,
+        ftc_fault_invariance,
+    })
+}
+
+fn series(trace: &Trace, col: &str, label: &str, style: LineStyle, scale: f64) -> Series {
+    Series {
+        label: label.into(),
+        x: trace.column("t (s)"),
+        y: trace.column(col).iter().map(|v| v * scale).collect(),
+        style,
+    }
+}
+
+fn panel(title: &str, y_label: &str, series: Vec<Series>) -> Panel {
+    Panel {
+        title: title.into(),
+        x_label: "time (s)".into(),
+        y_label: y_label.into(),
+        series,
+        y_range: None,
+    }
+}
+
+/// Figures 3–6 in the spirit of the paper.
+pub fn figures(out: &SimOutcome, s: usize) -> Vec<Figure> {
+    let get = |name: &str| {
+        &out.traces
+            .iter()
+            .find(|(n, _)| n == name)
+            .expect("every run is present")
+            .1
+    };
+    let (ftc, ftc0, noftc) = (get("ftc_faults"), get("ftc_faultfree"), get("noftc_faults"));
+    let deg = 180.0 / std::f64::consts::PI;
+    let fig = |name: &str, panels: Vec<Panel>| Figure {
+        name: name.into(),
+        panels,
+        columns: 2,
+        width: 1400,
+        height: 500,
+    };
+    let mut fault_series = Vec::new();
+    for k in 0..s {
+        fault_series.push(series(
+            ftc,
+            &format!("f{} (rad/s)", k + 1),
+            &format!("f{}", k + 1),
+            LineStyle::solid(2 * k),
+            1.0,
+        ));
+        fault_series.push(series(
+            ftc,
+            &format!("f{} est (rad/s)", k + 1),
+            &format!("f{} estimate", k + 1),
+            LineStyle::dashed(2 * k + 1),
+            1.0,
+        ));
+    }
+    let mut fault_err = Vec::new();
+    for k in 0..s {
+        let t = ftc.column("t (s)");
+        let (f, fh) = (
+            ftc.column(&format!("f{} (rad/s)", k + 1)),
+            ftc.column(&format!("f{} est (rad/s)", k + 1)),
+        );
+        fault_err.push(Series {
+            label: format!("f{} error", k + 1),
+            x: t,
+            y: f.iter().zip(&fh).map(|(a, b)| b - a).collect(),
+            style: LineStyle::solid(k),
+        });
+    }
+    let est_err = |col: &str, label: &str, color: usize, scale: f64| {
+        let (x, xh) = (ftc.column(col), ftc.column(&format!("{col} est")));
+        Series {
+            label: label.into(),
+            x: ftc.column("t (s)"),
+            y: x.iter().zip(&xh).map(|(a, b)| (b - a) * scale).collect(),
+            style: LineStyle::solid(color),
+        }
+    };
+    vec![
+        fig(
+            "fig3-inputs",
+            vec![
+                panel(
+                    "disturbance d(t)",
+                    "yaw moment (kN·m)",
+                    vec![series(ftc, "d1 (kN·m)", "d", LineStyle::solid(0), 1.0)],
+                ),
+                panel(
+                    "front steering angle (driver)",
+                    "δ (deg)",
+                    vec![series(
+                        ftc,
+                        "known input 1 (rad)",
+                        "driver steer",
+                        LineStyle::solid(1),
+                        deg,
+                    )],
+                ),
+            ],
+        ),
+        fig(
+            "fig4-faults-control",
+            vec![
+                panel(
+                    "sensor faults and their estimates (FTC run)",
+                    "fault (rad/s)",
+                    fault_series,
+                ),
+                panel(
+                    "control input",
+                    "u (deg)",
+                    vec![
+                        series(ftc, "u1 (rad)", "with FTC", LineStyle::solid(0), deg),
+                        series(noftc, "u1 (rad)", "without FTC", LineStyle::dashed(1), deg),
+                    ],
+                ),
+            ],
+        ),
+        Figure {
+            name: "fig5-states".into(),
+            panels: vec![
+                panel(
+                    "sideslip without FTC",
+                    "β (deg)",
+                    vec![
+                        series(noftc, "beta (rad)", "faulty", LineStyle::solid(1), deg),
+                        series(ftc0, "beta (rad)", "fault-free", LineStyle::dashed(7), deg),
+                    ],
+                ),
+                panel(
+                    "sideslip with FTC",
+                    "β (deg)",
+                    vec![
+                        series(ftc, "beta (rad)", "faulty", LineStyle::solid(0), deg),
+                        series(ftc0, "beta (rad)", "fault-free", LineStyle::dashed(7), deg),
+                    ],
+                ),
+                panel(
+                    "yaw rate without FTC",
+                    "r (deg/s)",
+                    vec![
+                        series(noftc, "r (rad/s)", "faulty", LineStyle::solid(1), deg),
+                        series(ftc0, "r (rad/s)", "fault-free", LineStyle::dashed(7), deg),
+                    ],
+                ),
+                panel(
+                    "yaw rate with FTC",
+                    "r (deg/s)",
+                    vec![
+                        series(ftc, "r (rad/s)", "faulty", LineStyle::solid(0), deg),
+                        series(ftc0, "r (rad/s)", "fault-free", LineStyle::dashed(7), deg),
+                    ],
+                ),
+            ],
+            columns: 2,
+            width: 1400,
+            height: 900,
+        },
+        fig(
+            "fig6-errors",
+            vec![
+                panel(
+                    "state estimation errors (FTC run)",
+                    "error (deg, deg/s)",
+                    vec![
+                        est_err("beta (rad)", "β est − β (deg)", 0, deg),
+                        est_err("r (rad/s)", "r est − r (deg/s)", 1, deg),
+                    ],
+                ),
+                panel(
+                    "fault estimation errors (FTC run)",
+                    "f est − f (rad/s)",
+                    fault_err,
+                ),
+            ],
+        ),
+    ]
+}
+
+/// `metrics.json`.
+#[derive(Serialize)]
+pub struct MetricsFile<'a> {
+    /// Case.
+    pub case: &'a str,
+    /// Plant simulated.
+    pub plant: PlantChoice,
+    /// Integrator.
+    pub integrator: IntegratorChoice,
+    /// Per run.
+    pub simulations: &'a BTreeMap<String, RunSummary>,
+    /// max |Δu| and max |Δx̂| between the FTC runs with and without faults.
+    pub ftc_fault_invariance: [f64; 2],
+}
+
+/// The readable summary.
+pub fn summary(out: &SimOutcome) -> String {
+    let mut s = String::from("simulations (RMS / max):\n");
+    for (name, r) in &out.runs {
+        let g = |k: &str| {
+            r.metrics.get(k).map_or("–".to_string(), |m| {
+                format!("{:.2e}/{:.2e}", m.rms, m.max)
+            })
+        };
+        s += &format!(
+            "  {name:<16} est_err β {}  r {}  dev β {}  r {}  u {}  ({} rhs, {:.1} ms)\n",
+            g("est_err_beta"),
+            g("est_err_r"),
+            g("dev_beta"),
+            g("dev_r"),
+            g("u"),
+            r.rhs_evaluations,
+            r.seconds * 1e3
+        );
+    }
+    s += &format!(
+        "FTC with vs without faults: max |Δu| = {:.2e}, max |Δx̂| = {:.2e}\n",
+        out.ftc_fault_invariance[0], out.ftc_fault_invariance[1]
+    );
+    s
+}

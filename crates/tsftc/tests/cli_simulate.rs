@@ -1,0 +1,172 @@
+//! `tsftc simulate` end to end: the structural facts of METHOD.md §3 on the whole chain, the
+//! integrator cross-check, and the T–S plant with zero initial error.
+
+use std::process::Command;
+
+fn tsftc(args: &[&str], cwd: &std::path::Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tsftc"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the binary runs")
+}
+
+fn metrics(dir: &std::path::Path, case: &str, out: &str) -> serde_json::Value {
+    let o = tsftc(&["simulate", case, "--out", out, "--json"], dir);
+    assert!(
+        o.status.success(),
+        "{case}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn read_csv(path: &std::path::Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    (
+        header,
+        lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect(),
+    )
+}
+
+#[test]
+fn paper_structure_ftc_ignores_the_faults_and_injection_estimates_better() {
+    let dir = tempfile::tempdir().unwrap();
+    let paper = metrics(dir.path(), "vehicle-paper", "p");
+    let inv = paper["ftc_fault_invariance"].as_array().unwrap();
+    assert!(
+        inv[0].as_f64().unwrap() <= 1e-12 && inv[1].as_f64().unwrap() <= 1e-12,
+        "FTC runs differ: {inv:?}"
+    );
+    // ... while the no-FTC loop does react to the faults
+    assert!(
+        paper["simulations"]["noftc_faults"]["dev_r"]["max"]
+            .as_f64()
+            .unwrap()
+            > 1e-2
+    );
+    for run in [
+        "ftc_faults",
+        "ftc_faultfree",
+        "noftc_faults",
+        "noftc_faultfree",
+        "open_loop",
+    ] {
+        for m in [
+            "est_err_beta",
+            "est_err_r",
+            "fault_err_1",
+            "fault_err_2",
+            "dev_beta",
+            "dev_r",
+            "u",
+        ] {
+            assert!(paper["simulations"][run][m]["rms"].is_number(), "{run}.{m}");
+        }
+    }
+    let redundant = metrics(dir.path(), "vehicle-redundant", "r");
+    let (p_err, r_err) = (
+        paper["simulations"]["ftc_faults"]["est_err_r"]["rms"]
+            .as_f64()
+            .unwrap(),
+        redundant["simulations"]["ftc_faults"]["est_err_r"]["rms"]
+            .as_f64()
+            .unwrap(),
+    );
+    assert!(r_err < p_err, "injection {r_err} vs paper {p_err}");
+    for f in [
+        "fig3-inputs",
+        "fig4-faults-control",
+        "fig5-states",
+        "fig6-errors",
+    ] {
+        assert!(
+            dir.path().join("p").join(format!("{f}.png")).exists(),
+            "{f}"
+        );
+    }
+    let (header, rows) = read_csv(&dir.path().join("p/traces/ftc_faults.csv"));
+    assert_eq!(header[0], "t (s)");
+    assert_eq!(rows.len(), 20_001);
+}
+
+#[test]
+fn rk4_and_dormand_prince_agree_on_the_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("dp.toml"),
+        "name = \"dp\"\n[simulation]\nintegrator = \"dp45\"\nrtol = 1e-9\n",
+    )
+    .unwrap();
+    metrics(dir.path(), "vehicle-paper", "rk");
+    metrics(dir.path(), "dp.toml", "dp");
+    for run in ["ftc_faults", "noftc_faults"] {
+        let (h, a) = read_csv(&dir.path().join(format!("rk/traces/{run}.csv")));
+        let (_, b) = read_csv(&dir.path().join(format!("dp/traces/{run}.csv")));
+        assert_eq!(a.len(), b.len());
+        let cols: Vec<usize> = ["beta (rad)", "r (rad/s)"]
+            .iter()
+            .map(|c| h.iter().position(|x| x == c).unwrap())
+            .collect();
+        let worst = a
+            .iter()
+            .zip(&b)
+            .flat_map(|(x, y)| cols.iter().map(move |&k| (x[k] - y[k]).abs()))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-5, "{run}: RK4 vs DP45 differ by {worst}");
+    }
+}
+
+#[test]
+fn ts_plant_with_zero_initial_error_is_estimated_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = r#"name = "ts"
+[simulation]
+plant = "ts"
+[scenario]
+duration = 10.0
+step = 0.001
+x0 = [0.0, 0.0]
+known_input = [{ kind = "sine", amplitude = 0.04, frequency_hz = 0.25, on = 1.0, off = 9.0, ramp = 1.0 }]
+disturbance = [{ kind = "constant", value = 0.0 }]
+faults = [{ kind = "step", at = 3.0, before = 0.0, after = 0.2 }, { kind = "ramp", from = 5.0, slope = 0.05 }]
+"#;
+    std::fs::write(dir.path().join("ts.toml"), case).unwrap();
+    let m = metrics(dir.path(), "ts.toml", "ts");
+    for key in ["est_err_beta", "est_err_r", "fault_err_1", "fault_err_2"] {
+        let v = m["simulations"]["ftc_faults"][key]["max"].as_f64().unwrap();
+        assert!(v < 1e-9, "{key}: {v}");
+    }
+    // on the nonlinear plant the remaining error is the T–S approximation error
+    let nl = metrics(dir.path(), "vehicle-paper", "nl");
+    assert!(
+        nl["simulations"]["ftc_faults"]["est_err_r"]["max"]
+            .as_f64()
+            .unwrap()
+            > 1e-3
+    );
+}
+
+#[test]
+fn bad_scenarios_are_input_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = "name = \"b\"\n[scenario]\nduration = 1.0\nstep = 0.001\nx0 = [0.0]\nknown_input = []\ndisturbance = []\nfaults = []\n";
+    std::fs::write(dir.path().join("b.toml"), case).unwrap();
+    let o = tsftc(&["simulate", "b.toml"], dir.path());
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("x0"));
+    let formula = "name = \"f\"\n[scenario]\nduration = 1.0\nstep = 0.001\nx0 = [0.0, 0.0]\nknown_input = [{ kind = \"formula\", expr = \"sin(\" }]\ndisturbance = [{ kind = \"constant\", value = 0.0 }]\nfaults = [{ kind = \"constant\", value = 0.0 }, { kind = \"constant\", value = 0.0 }]\n";
+    std::fs::write(dir.path().join("f.toml"), formula).unwrap();
+    let o = tsftc(&["simulate", "f.toml"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("formula"));
+}
