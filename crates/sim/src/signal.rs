@@ -101,7 +101,7 @@ pub enum Compiled {
     Piecewise(Vec<(f64, f64, End, End, Compiled)>),
     /// See [`Signal::Formula`]; `uses_t`: the formula has the variable t.
     Formula {
-        expr: exmex::FlatEx<f64>,
+        expr: Box<exmex::FlatEx<f64>>,
         uses_t: bool,
     },
     /// See [`Signal::Sum`].
@@ -201,7 +201,7 @@ impl Signal {
                 }
                 Compiled::Formula {
                     uses_t: !names.is_empty(),
-                    expr: parsed,
+                    expr: Box::new(parsed),
                 }
             }
             Signal::Sum { terms } => Compiled::Sum(
