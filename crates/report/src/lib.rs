@@ -2,6 +2,7 @@
 //! callers hand it plain series.
 
 mod figure;
+pub mod html;
 mod output;
 
 pub use figure::{render_png, render_png_atomic, render_svg, Figure, LineStyle, Panel, Series};

@@ -10,6 +10,7 @@ mod error;
 mod fit_cmd;
 mod model_file;
 mod output;
+mod run_cmd;
 mod sim_cmd;
 mod synth_cmd;
 
@@ -30,6 +31,23 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The whole pipeline on a case: fit, observer, controller, certificate, simulations, report.
+    Run {
+        /// Case file (TOML) or the name of an embedded case (default: vehicle-paper).
+        case: Option<String>,
+        /// Output directory (default ./tsftc-out/<case-name>/); replaced atomically.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// List the embedded cases, or write one out as a starting point.
+    Cases {
+        /// Write this embedded case as TOML.
+        #[arg(long)]
+        write: Option<String>,
+        /// Where to write it (default ./NAME.toml).
+        #[arg(long)]
+        to: Option<PathBuf>,
+    },
     /// Vertex eigenvalues, common quadratic stability, decay rate and L2 gain of MODEL.json.
     Analyze {
         /// Model file: {"A": [...], "B"?, "C"?, "Bd"?, "Cz"?, "Df"?} as nested row-major arrays.
@@ -185,6 +203,52 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
         }
         Command::Synth(cmd) => synth_cmd::run(cmd),
+        Command::Run { case, out } => {
+            let case = case::Case::load(case.as_deref())?;
+            let target = out.unwrap_or_else(|| std::path::Path::new("tsftc-out").join(&case.name));
+            let verified = run_cmd::run(&case, &target)?;
+            if verified {
+                Ok(())
+            } else {
+                Err(CliError::Failed(format!(
+                    "the FTC closed loop of '{}' is NOT verified (report written to {})",
+                    case.name,
+                    target.display()
+                )))
+            }
+        }
+        Command::Cases { write, to } => match write {
+            None => {
+                for (name, text) in case::EMBEDDED {
+                    let c = case::Case::parse(name, text)?;
+                    println!("{name:<20} {}", c.description);
+                }
+                Ok(())
+            }
+            Some(name) => {
+                let (_, text) =
+                    case::EMBEDDED
+                        .iter()
+                        .find(|(n, _)| *n == name)
+                        .ok_or_else(|| {
+                            let names: Vec<&str> = case::EMBEDDED.iter().map(|(n, _)| *n).collect();
+                            CliError::Input(format!(
+                                "no embedded case '{name}' (embedded: {})",
+                                names.join(", ")
+                            ))
+                        })?;
+                let path = to.unwrap_or_else(|| PathBuf::from(format!("{name}.toml")));
+                if path.exists() {
+                    return Err(CliError::Input(format!(
+                        "{}: already exists; not overwritten",
+                        path.display()
+                    )));
+                }
+                output::write(&path, text.as_bytes())?;
+                println!("wrote {}", path.display());
+                Ok(())
+            }
+        },
         Command::Simulate {
             case,
             design,

@@ -1,0 +1,558 @@
+//! `tsftc run`: the whole pipeline on one case — fit → observer → controller → certificate →
+//! simulations → figures → `report.html` + `summary.json`, staged in a temporary directory and
+//! renamed into place.
+
+use crate::case::Case;
+use crate::design_cmd::{run_design, DesignFile};
+use crate::error::CliError;
+use crate::fit_cmd::{tyre_figure, FitOutcome};
+use crate::output;
+use crate::sim_cmd::{figures, run_all, RunSummary, SimOutcome};
+use report::html::{matrix_text, Html};
+use serde::Serialize;
+use sim::signal::Signal;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Instant;
+use synth::observer::ObserverStructure;
+use vehicle::Sensors;
+
+/// summary.json; the keys listed in the README are a contract.
+#[derive(Serialize)]
+pub struct Summary {
+    /// Case name.
+    pub case: String,
+    /// Case description.
+    pub description: String,
+    /// Tyre fit figures.
+    pub fit: serde_json::Value,
+    /// Observer.
+    pub observer: serde_json::Value,
+    /// Controller.
+    pub controller: serde_json::Value,
+    /// Certificate.
+    pub certificate: serde_json::Value,
+    /// Structural analysis.
+    pub structure: serde_json::Value,
+    /// Per run, per metric `{rms, max}`.
+    pub simulations: BTreeMap<String, RunSummary>,
+    /// max |Δu|, max |Δx̂| between the FTC runs with and without faults.
+    pub ftc_fault_invariance: [f64; 2],
+    /// For an injection-observer case: the paper structure on the same truth.
+    pub comparison: Option<serde_json::Value>,
+    /// Seconds per stage.
+    pub timings: BTreeMap<String, f64>,
+}
+
+fn stage(name: &str, figure: &str, seconds: f64) {
+    println!("{name:<12} {figure:<64} {seconds:>8.3} s");
+}
+
+fn fmt_eigs(ev: &[[f64; 2]]) -> String {
+    ev.iter()
+        .map(|z| {
+            if z[1].abs() < 1e-12 {
+                format!("{:.3}", z[0])
+            } else {
+                format!("{:.3}{:+.3}i", z[0], z[1])
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The errata of the paper that the tool corrects (METHOD.md), in our words.
+pub fn errata() -> Vec<String> {
+    [
+        "Eq. (1) lacks the −r term of the sideslip dynamics, (8) writes ṙ where r belongs, and the disturbance matrix is printed as [0; 1; −J] instead of [0; 1/J] (here [0; 1000/J] for d in kN·m).",
+        "The membership function (7) is garbled in print; it is read as the generalised bell 1/(1 + |(x − c)/a|^(2b)) of |α_f|.",
+        "The printed S_1, S_2 do not match Table 1, and Table 1's low-stiffness vertex is unstable (eigenvalue ≈ +0.70).",
+        "Theorem 1's LMI (17)–(18) is garbled (K_ij mixes B and A); the corrected form keeps ΔA_ij, ΔB_ij and B_d as separate channels and holds for all pairs (i, j), because μ(ξ) and μ(ξ̂) have different premises.",
+        "The closed loop (33) drops the term B_i K_k ℓ e, writes ḋ for d and merges the observer index with the controller index; the sound loop is a triple sum over plant, observer and controller rules.",
+        "The rule relaxation (36) is applied to products μ_i(ξ) μ_j(ξ̂) of different premises, where it is invalid; here it is used only on the estimated-premise loop A_j + B_j K_k C.",
+        "The Young-inequality route (A.6) replaces the stabilising feedback term by a positive bound, so it certifies only tiny gains around a stable plant; the controller here is designed by Crusius–Trofino and the loop certified separately.",
+        "The fuzzy Lyapunov function (A.1) needs bounds on the membership derivatives, which the paper does not impose; a common quadratic Lyapunov matrix is used instead.",
+        "With one fault per sensor (s = p), the paper's observer never uses the sensors for the state: its estimate is an open-loop simulation and the FTC input is identical with and without faults.",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+fn comparison_case(case: &Case) -> Option<Case> {
+    if case.observer.structure != ObserverStructure::Injection
+        || case.model.sensors != Sensors::RedundantGyro1
+    {
+        return None;
+    }
+    let mut paper = case.clone();
+    paper.name = format!("{}-paper-structure", case.name);
+    paper.model.sensors = Sensors::PaperTwoGyros;
+    paper.observer.structure = ObserverStructure::Paper;
+    // the same truth: every fault on gyro 1, gyro 2 healthy
+    let mut scenario = case.scenario();
+    scenario.faults.push(Signal::Constant { value: 0.0 });
+    paper.scenario = Some(scenario);
+    Some(paper)
+}
+
+/// Everything computed for one case.
+pub struct Pipeline {
+    /// Fit stage.
+    pub fit: FitOutcome,
+    /// Design.
+    pub design: DesignFile,
+    /// Simulations.
+    pub sim: SimOutcome,
+    /// Comparison with the paper structure (injection cases).
+    pub comparison: Option<(DesignFile, SimOutcome)>,
+}
+
+/// Runs every stage, printing one line per stage.
+pub fn pipeline(case: &Case) -> Result<Pipeline, CliError> {
+    let d = run_design(case)?;
+    let t = &d.design.timings;
+    stage(
+        "fit",
+        &format!(
+            "RMS error {:.1} / {:.1} N (front / rear)",
+            d.fit.report.rms_error_n.front, d.fit.report.rms_error_n.rear
+        ),
+        t.fit_s,
+    );
+    let o = &d.design.observer;
+    stage(
+        "observer",
+        &format!(
+            "{:?}: γ = {:.4}, λ = {:.3}, {} LMIs",
+            o.structure, o.gamma, o.lambda, o.lmi.lmis
+        ),
+        t.observer_s,
+    );
+    let c = &d.design.controller;
+    stage(
+        "controller",
+        &format!("α = {:.3}, {} LMIs", c.alpha, c.lmi.lmis),
+        t.controller_s,
+    );
+    let cert = &d.design.certificate.ftc;
+    stage(
+        "certificate",
+        &format!(
+            "η = {:.4}, worst eig {:.2e}: {}",
+            cert.eta,
+            cert.worst_eigenvalue,
+            if cert.verified {
+                "VERIFIED"
+            } else {
+                "NOT verified"
+            }
+        ),
+        t.certificate_s,
+    );
+    let t0 = Instant::now();
+    let sim = run_all(
+        case,
+        &d.design,
+        &d.fit.vehicle,
+        &d.fit.ts.fitted,
+        &case.scenario(),
+    )?;
+    let r = &sim.runs["ftc_faults"].metrics;
+    stage(
+        "simulate",
+        &format!(
+            "5 runs; FTC est. error r: RMS {:.2e} rad/s",
+            r["est_err_r"].rms
+        ),
+        t0.elapsed().as_secs_f64(),
+    );
+    let comparison = match comparison_case(case) {
+        Some(pc) => {
+            let t0 = Instant::now();
+            let pd = run_design(&pc)?;
+            let ps = run_all(
+                &pc,
+                &pd.design,
+                &pd.fit.vehicle,
+                &pd.fit.ts.fitted,
+                &pc.scenario(),
+            )?;
+            stage(
+                "comparison",
+                &format!(
+                    "paper structure on the same truth: est. error r RMS {:.2e} rad/s",
+                    ps.runs["ftc_faults"].metrics["est_err_r"].rms
+                ),
+                t0.elapsed().as_secs_f64(),
+            );
+            Some((pd.design, ps))
+        }
+        None => None,
+    };
+    Ok(Pipeline {
+        fit: d.fit,
+        design: d.design,
+        sim,
+        comparison,
+    })
+}
+
+fn metric_rows(runs: &BTreeMap<String, RunSummary>) -> Vec<Vec<String>> {
+    let keys = [
+        "est_err_beta",
+        "est_err_r",
+        "fault_err_1",
+        "fault_err_2",
+        "dev_beta",
+        "dev_r",
+        "u",
+    ];
+    sim::run::RUNS
+        .iter()
+        .filter_map(|name| runs.get(*name).map(|r| (name, r)))
+        .map(|(name, r)| {
+            let mut row = vec![name.to_string()];
+            for k in keys {
+                row.push(
+                    r.metrics
+                        .get(k)
+                        .map_or("–".into(), |m| format!("{:.2e} / {:.2e}", m.rms, m.max)),
+                );
+            }
+            row
+        })
+        .collect()
+}
+
+/// Builds report.html.
+pub fn html(case: &Case, p: &Pipeline, svgs: &[(String, String)]) -> String {
+    let d = &p.design;
+    let mut h = Html::new(&format!("tsftc report — {}", case.name));
+    h.p(&case.description);
+    let verified = d.certificate.verified;
+    h.verdict(
+        verified,
+        if verified {
+            "The FTC closed loop is VERIFIED by the independent certificate."
+        } else {
+            "The FTC closed loop is NOT verified."
+        },
+    );
+
+    h.section("case", "Case");
+    let v = &case.vehicle;
+    h.table(
+        &["parameter", "value"],
+        &[
+            vec!["mass m (kg)".into(), format!("{}", v.mass)],
+            vec!["yaw inertia J (kg·m²)".into(), format!("{}", v.yaw_inertia)],
+            vec!["a_f, a_r (m)".into(), format!("{}, {}", v.a_f, v.a_r)],
+            vec!["speed U (m/s)".into(), format!("{}", v.speed)],
+            vec![
+                "C_f10, C_r10 (N/rad)".into(),
+                format!("{}, {}", v.c_f10, v.c_r10),
+            ],
+            vec![
+                "Table 1 C_f20, C_r20 (N/rad)".into(),
+                format!("{}, {}", v.c_f20, v.c_r20),
+            ],
+            vec![
+                "μ_peak, C, E".into(),
+                format!(
+                    "{}, {}, {}",
+                    case.tyre.mu_peak, case.tyre.shape_c, case.tyre.curvature_e
+                ),
+            ],
+            vec!["sensors".into(), format!("{:?}", case.model.sensors)],
+            vec![
+                "stiffness deviation d_i".into(),
+                format!("{:?}", case.fit.stiffness_deviation),
+            ],
+        ],
+    );
+
+    h.section("fit", "Tyre fit and T–S model");
+    let f = &p.fit.report;
+    h.p(&format!(
+        "Generalised-bell memberships of |α| and per-rule stiffnesses fitted by Levenberg–Marquardt with least-squares stiffnesses ({} starts, best #{}). RMS error {:.1} N front, {:.1} N rear; max {:.1} / {:.1} N; peak force {:.0} / {:.0} N.",
+        f.starts.len(),
+        f.best_start,
+        f.rms_error_n.front,
+        f.rms_error_n.rear,
+        f.max_error_n.front,
+        f.max_error_n.rear,
+        f.peak_force_n.front,
+        f.peak_force_n.rear
+    ));
+    let mut rows = Vec::new();
+    for (i, b) in f.memberships.iter().enumerate() {
+        rows.push(vec![
+            format!("rule {}", i + 1),
+            format!("{:.4}", b.a),
+            format!("{:.4}", b.b),
+            format!("{:.4}", b.c),
+            format!("{:.0}", f.stiffness.front[i]),
+            format!("{:.0}", f.stiffness.rear[i]),
+            fmt_eigs(&f.fitted.vertex_eigenvalues[i]),
+            fmt_eigs(&f.table1.vertex_eigenvalues[i]),
+        ]);
+    }
+    h.table(
+        &[
+            "rule",
+            "a (rad)",
+            "b",
+            "c (rad)",
+            "C_f (N/rad)",
+            "C_r (N/rad)",
+            "eig A_i (fitted)",
+            "eig A_i (Table 1)",
+        ],
+        &rows,
+    );
+    h.list(&f.findings);
+    if let Some((_, svg)) = svgs.iter().find(|(n, _)| n == "tyre-fit") {
+        h.figure(svg, "Tyre force per tyre against slip (magic formula, T–S fit, linear limit) and the memberships.");
+    }
+
+    h.section("structure", "What the observer can do with these sensors");
+    for s in &d.structure.statements {
+        if d.structure.estimate_uses_sensors {
+            h.p(s);
+        } else {
+            h.warn(s);
+        }
+    }
+
+    h.section("observer", "Observer");
+    let o = &d.observer;
+    h.p(&format!(
+        "Structure {:?}, variant {:?}: γ = {:.4}, λ = {:.4}; det E = {:.3e}, cond E = {:.1}; {} LMIs, solver {} in {} iterations, worst re-evaluated eigenvalue {:.2e}.",
+        o.structure,
+        o.variant,
+        o.gamma,
+        o.lambda,
+        o.det_e,
+        o.cond_e,
+        o.lmi.lmis,
+        o.lmi.status,
+        o.lmi.iterations,
+        o.lmi.worst_eigenvalue.unwrap_or(f64::NAN)
+    ));
+    h.pre(&format!(
+        "E =\n{}",
+        matrix_text(&tsmodel::rows::to_rows(&o.e))
+    ));
+    if let Some(pm) = &o.paper {
+        h.pre(&format!(
+            "℘ =\n{}\nΩ =\n{}",
+            matrix_text(&tsmodel::rows::to_rows(&pm.wp)),
+            matrix_text(&tsmodel::rows::to_rows(&pm.omega))
+        ));
+        h.p(&format!(
+            "Identity eig(E⁻¹S_j) = eig(A_j) ∪ eig(−W) holds to {:.1e}.",
+            pm.eigenvalue_identity_error
+        ));
+    } else {
+        for (j, k) in o.k.iter().enumerate() {
+            h.pre(&format!(
+                "K_{} =\n{}",
+                j + 1,
+                matrix_text(&tsmodel::rows::to_rows(k))
+            ));
+        }
+    }
+    for (j, ev) in o.error_eigenvalues.iter().enumerate() {
+        h.p(&format!("eig(T M_{}) = [{}]", j + 1, fmt_eigs(ev)));
+    }
+
+    h.section("controller", "Controller");
+    let c = &d.controller;
+    h.p(&format!("Crusius–Trofino static output feedback, {:?} conditions, decay rate α = {:.3} 1/s on the estimated-premise loop; {} LMIs.", c.relaxation, c.alpha, c.lmi.lmis));
+    for (k, kk) in c.k.iter().enumerate() {
+        h.pre(&format!(
+            "K_{} =\n{}",
+            k + 1,
+            matrix_text(&tsmodel::rows::to_rows(kk))
+        ));
+    }
+
+    h.section("certificate", "Certificate");
+    let mut rows = Vec::new();
+    for (name, cert) in [
+        ("FTC", &d.certificate.ftc),
+        ("no FTC", &d.certificate.no_ftc),
+    ] {
+        rows.push(vec![
+            name.to_string(),
+            format!("{:.4}", cert.eta),
+            cert.vertices.to_string(),
+            format!("{:.3e}", cert.worst_eigenvalue),
+            format!("{:.3e}", cert.min_eig_p),
+            cert.lmi.status.to_string(),
+            if cert.verified {
+                "verified".into()
+            } else {
+                "NOT verified".into()
+            },
+        ]);
+    }
+    h.table(
+        &[
+            "law",
+            "η",
+            "vertices",
+            "worst re-evaluated eigenvalue",
+            "min eig P",
+            "solver",
+            "verdict",
+        ],
+        &rows,
+    );
+
+    h.section("simulations", "Simulations");
+    h.p(&format!(
+        "Nonlinear plant: {:?}; integrator {:?}. FTC with vs without faults: max |Δu| = {:.2e}, max |Δx̂| = {:.2e}. Entries are RMS / max.",
+        case.simulation.plant, case.simulation.integrator, p.sim.ftc_fault_invariance[0], p.sim.ftc_fault_invariance[1]
+    ));
+    h.table(
+        &[
+            "run",
+            "est. err β (rad)",
+            "est. err r (rad/s)",
+            "fault err 1",
+            "fault err 2",
+            "dev β (rad)",
+            "dev r (rad/s)",
+            "u (rad)",
+        ],
+        &metric_rows(&p.sim.runs),
+    );
+    if let Some((pd, ps)) = &p.comparison {
+        h.p(&format!(
+            "Same truth (faults on gyro 1 only), paper observer structure (γ = {:.4}): its state estimate ignores the healthy gyro.",
+            pd.observer.gamma
+        ));
+        h.table(
+            &[
+                "run (paper structure)",
+                "est. err β (rad)",
+                "est. err r (rad/s)",
+                "fault err 1",
+                "fault err 2",
+                "dev β (rad)",
+                "dev r (rad/s)",
+                "u (rad)",
+            ],
+            &metric_rows(&ps.runs),
+        );
+    }
+    for (name, svg) in svgs.iter().filter(|(n, _)| n.starts_with("fig")) {
+        let caption = match name.as_str() {
+            "fig3-inputs" => "Fig. 3: disturbance and driver steer.",
+            "fig4-faults-control" => {
+                "Fig. 4: faults with their estimates, and the control input with and without FTC."
+            }
+            "fig5-states" => "Fig. 5: states without and with FTC against the fault-free run.",
+            _ => "Fig. 6: state- and fault-estimation errors.",
+        };
+        h.figure(svg, caption);
+    }
+
+    h.section(
+        "errata",
+        "What the paper got wrong, and what the tool does instead",
+    );
+    h.list(&errata());
+    h.finish()
+}
+
+/// The summary object.
+pub fn summary(case: &Case, p: &Pipeline) -> Summary {
+    let d = &p.design;
+    let f = &p.fit.report;
+    let mut timings = BTreeMap::new();
+    timings.insert("fit_s".into(), d.timings.fit_s);
+    timings.insert("observer_s".into(), d.timings.observer_s);
+    timings.insert("controller_s".into(), d.timings.controller_s);
+    timings.insert("certificate_s".into(), d.timings.certificate_s);
+    let comparison = p.comparison.as_ref().map(|(pd, ps)| {
+        serde_json::json!({
+            "paper_structure": {"observer_gamma": pd.observer.gamma, "simulations": ps.runs},
+        })
+    });
+    Summary {
+        case: case.name.clone(),
+        description: case.description.clone(),
+        fit: serde_json::json!({"rms_error_n": f.rms_error_n, "max_error_n": f.max_error_n, "peak_force_n": f.peak_force_n, "memberships": f.memberships, "stiffness": f.stiffness}),
+        observer: serde_json::json!({
+            "structure": d.observer.structure, "variant": d.observer.variant, "gamma": d.observer.gamma, "lambda": d.observer.lambda,
+            "det_e": d.observer.det_e, "cond_e": d.observer.cond_e, "error_eigenvalues": d.observer.error_eigenvalues,
+        }),
+        controller: serde_json::json!({"K": d.controller.k.iter().map(tsmodel::rows::to_rows).collect::<Vec<_>>(), "alpha": d.controller.alpha, "relaxation": d.controller.relaxation}),
+        certificate: serde_json::json!({
+            "verified": d.certificate.verified, "eta": d.certificate.ftc.eta, "worst_eigenvalue": d.certificate.ftc.worst_eigenvalue,
+            "min_eig_p": d.certificate.ftc.min_eig_p, "vertices": d.certificate.ftc.vertices,
+            "no_ftc": {"eta": d.certificate.no_ftc.eta, "verified": d.certificate.no_ftc.verified},
+        }),
+        structure: serde_json::json!({"estimate_uses_sensors": d.structure.estimate_uses_sensors, "statements": d.structure.statements}),
+        simulations: p.sim.runs.clone(),
+        ftc_fault_invariance: p.sim.ftc_fault_invariance,
+        comparison,
+        timings,
+    }
+}
+
+/// Runs the case and writes everything into `target` atomically (staging directory + rename).
+pub fn run(case: &Case, target: &Path) -> Result<bool, CliError> {
+    let p = pipeline(case)?;
+    let t0 = Instant::now();
+    let s = p.fit.ts.fitted.s();
+    let mut figs = vec![tyre_figure(&p.fit)];
+    figs.extend(figures(&p.sim, s));
+    let mut svgs = Vec::new();
+    for fig in &figs {
+        svgs.push((
+            fig.name.clone(),
+            report::render_svg(fig).map_err(|e| CliError::Failed(e.to_string()))?,
+        ));
+    }
+    let page = html(case, &p, &svgs);
+    let summary = summary(case, &p);
+    report::replace_dir_atomically::<CliError>(target, |dir| {
+        for fig in &figs {
+            output::figure(fig, dir)?;
+        }
+        output::write(&dir.join("report.html"), page.as_bytes())?;
+        output::write(&dir.join("summary.json"), json(&summary)?.as_bytes())?;
+        output::write(&dir.join("fit.json"), json(&p.fit.report)?.as_bytes())?;
+        output::write(&dir.join("design.json"), json(&p.design)?.as_bytes())?;
+        let traces = dir.join("traces");
+        std::fs::create_dir_all(&traces)
+            .map_err(|e| CliError::Failed(format!("{}: {e}", traces.display())))?;
+        for (name, trace) in &p.sim.traces {
+            output::write(
+                &traces.join(format!("{name}.csv")),
+                trace.to_csv().as_bytes(),
+            )?;
+        }
+        Ok(())
+    })?;
+    stage(
+        "report",
+        &format!("{}", target.join("report.html").display()),
+        t0.elapsed().as_secs_f64(),
+    );
+    Ok(p.design.certificate.verified)
+}
+
+fn json<T: Serialize>(v: &T) -> Result<String, CliError> {
+    serde_json::to_string_pretty(v).map_err(|e| CliError::Failed(format!("cannot serialise: {e}")))
+}
+
+impl From<report::ReportError> for CliError {
+    fn from(e: report::ReportError) -> Self {
+        CliError::Failed(e.to_string())
+    }
+}

@@ -1,0 +1,208 @@
+//! `tsftc run` end to end, `tsftc cases`, and the bad-input guarantees (exit codes, nothing lost).
+
+use std::process::Command;
+
+fn tsftc(args: &[&str], cwd: &std::path::Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tsftc"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the binary runs")
+}
+
+fn summary(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn run_on_both_embedded_cases_writes_a_verified_report() {
+    let dir = tempfile::tempdir().unwrap();
+    for case in ["vehicle-paper", "vehicle-redundant"] {
+        let o = tsftc(&["run", case, "--out", case], dir.path());
+        assert!(
+            o.status.success(),
+            "{case}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        for stage in [
+            "fit",
+            "observer",
+            "controller",
+            "certificate",
+            "simulate",
+            "report",
+        ] {
+            assert!(
+                stdout.lines().any(|l| l.starts_with(stage)),
+                "{case}: no '{stage}' line in\n{stdout}"
+            );
+        }
+        let out = dir.path().join(case);
+        let s = summary(&out);
+        assert_eq!(s["certificate"]["verified"], true);
+        assert!(s["certificate"]["eta"].as_f64().unwrap() > 0.0);
+        assert!(s["observer"]["gamma"].as_f64().unwrap() > 0.0);
+        for run in [
+            "ftc_faults",
+            "ftc_faultfree",
+            "noftc_faults",
+            "noftc_faultfree",
+            "open_loop",
+        ] {
+            for metric in [
+                "est_err_beta",
+                "est_err_r",
+                "fault_err_1",
+                "dev_beta",
+                "dev_r",
+                "u",
+            ] {
+                assert!(
+                    s["simulations"][run][metric]["rms"].is_number()
+                        && s["simulations"][run][metric]["max"].is_number(),
+                    "{case} {run}.{metric}"
+                );
+            }
+        }
+        // the HTML parses and has every section
+        let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+        let dom = tl::parse(&html, tl::ParserOptions::default()).unwrap();
+        for id in [
+            "case",
+            "fit",
+            "structure",
+            "observer",
+            "controller",
+            "certificate",
+            "simulations",
+            "errata",
+        ] {
+            assert!(
+                dom.get_element_by_id(id).is_some(),
+                "{case}: section '{id}' missing"
+            );
+        }
+        assert!(
+            dom.query_selector("svg").unwrap().count() >= 5,
+            "{case}: figures not inlined"
+        );
+        assert!(
+            !html.contains("<script") && !html.contains("http://") && !html.contains("https://")
+        );
+    }
+    let paper = summary(&dir.path().join("vehicle-paper"));
+    assert_eq!(paper["observer"]["structure"], "paper");
+    assert!(paper["ftc_fault_invariance"][0].as_f64().unwrap() <= 1e-12);
+    assert_eq!(paper["structure"]["estimate_uses_sensors"], false);
+    let redundant = summary(&dir.path().join("vehicle-redundant"));
+    assert_eq!(redundant["observer"]["structure"], "injection");
+    let own = redundant["simulations"]["ftc_faults"]["est_err_r"]["rms"]
+        .as_f64()
+        .unwrap();
+    let paper_structure = redundant["comparison"]["paper_structure"]["simulations"]["ftc_faults"]
+        ["est_err_r"]["rms"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        own < paper_structure,
+        "injection {own} vs paper structure {paper_structure} on the same truth"
+    );
+}
+
+#[test]
+fn bad_inputs_exit_with_their_code_and_leave_the_previous_output_intact() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("report.html"), "the good report").unwrap();
+    let cases = [
+        (
+            "typo.toml",
+            "name = \"x\"\n[vehicle]\nmas = 1500.0\n",
+            2,
+            "mas",
+        ),
+        (
+            "type.toml",
+            "name = \"x\"\n[vehicle]\nmass = \"heavy\"\n",
+            2,
+            "mass",
+        ),
+        (
+            "section.toml",
+            "name = \"x\"\n[vehicles]\nmass = 1.0\n",
+            2,
+            "vehicles",
+        ),
+        (
+            "nonfinite.toml",
+            "name = \"x\"\n[vehicle]\nspeed = nan\n",
+            2,
+            "speed",
+        ),
+        (
+            "infeasible.toml",
+            "name = \"x\"\n[controller]\ndecay = 80.0\n",
+            1,
+            "hint",
+        ),
+    ];
+    for (file, text, code, needle) in cases {
+        std::fs::write(dir.path().join(file), text).unwrap();
+        let o = tsftc(&["run", file, "--out", "out"], dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{file}: {err}");
+        assert!(err.contains(needle), "{file}: '{err}' lacks '{needle}'");
+        assert_eq!(
+            std::fs::read_to_string(out.join("report.html")).unwrap(),
+            "the good report",
+            "{file} touched the old output"
+        );
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
+    }
+    // no staging directories are left behind
+    assert_eq!(
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter(|e| e
+                .as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with('.'))
+            .count(),
+        0
+    );
+}
+
+#[test]
+fn cases_lists_and_writes_embedded_cases() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = tsftc(&["cases"], dir.path());
+    let list = String::from_utf8_lossy(&o.stdout);
+    assert!(list.contains("vehicle-paper") && list.contains("vehicle-redundant"));
+    let o = tsftc(&["cases", "--write", "vehicle-redundant"], dir.path());
+    assert!(o.status.success());
+    let written = std::fs::read_to_string(dir.path().join("vehicle-redundant.toml")).unwrap();
+    assert!(written.contains("redundant-gyro1"));
+    // the written file is itself a valid case
+    assert!(
+        tsftc(&["fit", "vehicle-redundant.toml", "--out", "f"], dir.path())
+            .status
+            .success()
+    );
+    assert_eq!(
+        tsftc(&["cases", "--write", "vehicle-redundant"], dir.path())
+            .status
+            .code(),
+        Some(2),
+        "must not overwrite"
+    );
+    assert_eq!(
+        tsftc(&["cases", "--write", "nope"], dir.path())
+            .status
+            .code(),
+        Some(2)
+    );
+}
