@@ -87,8 +87,12 @@ fn run_on_both_embedded_cases_writes_a_verified_report() {
             dom.query_selector("svg").unwrap().count() >= 5,
             "{case}: figures not inlined"
         );
+        // self-contained: no scripts, no external resources (the SVG xmlns is a name, not a fetch)
         assert!(
-            !html.contains("<script") && !html.contains("http://") && !html.contains("https://")
+            !html.contains("<script")
+                && !html.contains("src=\"http")
+                && !html.contains("href=\"http")
+                && !html.contains("<link")
         );
     }
     let paper = summary(&dir.path().join("vehicle-paper"));
