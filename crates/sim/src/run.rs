@@ -73,6 +73,22 @@ pub struct Scenario {
     pub disturbance: Vec<Signal>,
     /// Sensor faults, one per fault channel (columns of D_f).
     pub faults: Vec<Signal>,
+    /// Stuck-at sensor faults: sensor `sensor` (1-based) holds its value of time `from` on
+    /// [from, to). Applied in the faulty runs only.
+    #[serde(default)]
+    pub stuck: Vec<Stuck>,
+}
+
+/// A stuck-at sensor fault.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stuck {
+    /// Sensor (row of y), 1-based.
+    pub sensor: usize,
+    /// Onset (s): the value held is the sensor's reading at this time.
+    pub from: f64,
+    /// End (s), exclusive.
+    pub to: f64,
 }
 
 /// Compiled scenario.
@@ -84,6 +100,24 @@ pub struct CompiledScenario {
     faults: Vec<Compiled>,
     /// Sorted switch times inside (0, duration).
     pub switches: Vec<f64>,
+}
+
+impl CompiledScenario {
+    /// Checks the stuck-at sensors against the number of outputs.
+    pub fn check_sensors(&self, p: usize) -> Result<(), SimError> {
+        match self
+            .spec
+            .stuck
+            .iter()
+            .find(|st| st.sensor == 0 || st.sensor > p)
+        {
+            Some(st) => Err(SimError::Scenario(format!(
+                "stuck sensor {} does not exist (sensors 1..{p})",
+                st.sensor
+            ))),
+            None => Ok(()),
+        }
+    }
 }
 
 impl Scenario {
@@ -123,12 +157,23 @@ impl Scenario {
                 })
                 .collect()
         };
+        for (i, st) in self.stuck.iter().enumerate() {
+            if !(st.from.is_finite() && st.to.is_finite() && st.from >= 0.0 && st.to > st.from) {
+                return bad(format!(
+                    "stuck[{i}]: needs 0 ≤ from < to, got [{}, {})",
+                    st.from, st.to
+                ));
+            }
+        }
         let known = comp(&self.known_input, "known_input")?;
         let dist = comp(&self.disturbance, "disturbance")?;
         let faults = comp(&self.faults, "faults")?;
         let mut switches = Vec::new();
         for s in known.iter().chain(&dist).chain(&faults) {
             s.switch_times(&mut switches);
+        }
+        for st in &self.stuck {
+            switches.extend([st.from, st.to]);
         }
         switches.retain(|&t| t > 0.0 && t < self.duration && t.is_finite());
         switches.sort_by(f64::total_cmp);
@@ -175,6 +220,9 @@ pub struct LoopSetup<'a, P: Plant, M: PremiseMap> {
 
 struct LoopSystem<'a, P: Plant, M: PremiseMap> {
     setup: LoopSetup<'a, P, M>,
+    held: Vec<Option<f64>>,
+    df_pinv: DMatrix<f64>,
+    f_eff: Vec<f64>,
     n: usize,
     y: Vec<f64>,
     f: Vec<f64>,
@@ -201,13 +249,56 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
         }
     }
 
-    fn output(&mut self, x: &[f64]) {
+    fn output(&mut self, x: &[f64], probe: f64) {
         let (c, df) = (self.setup.c, self.setup.df);
         for i in 0..self.y.len() {
             self.y[i] = (0..self.n).map(|k| c[(i, k)] * x[k]).sum::<f64>()
                 + (0..self.f.len())
                     .map(|k| df[(i, k)] * self.f[k])
                     .sum::<f64>();
+        }
+        if self.setup.with_faults {
+            for (st, held) in self.setup.scenario.spec.stuck.iter().zip(&self.held) {
+                if let Some(v) = held {
+                    if probe >= st.from && probe < st.to {
+                        self.y[st.sensor - 1] = *v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Stores the reading of every stuck sensor whose onset has been reached at `t`.
+    fn capture_stuck(&mut self, t: f64, w: &[f64]) {
+        if !self.setup.with_faults {
+            return;
+        }
+        let stuck = &self.setup.scenario.spec.stuck;
+        let onsets: Vec<usize> = (0..stuck.len())
+            .filter(|&k| self.held[k].is_none() && stuck[k].from <= t + 1e-12)
+            .collect();
+        if onsets.is_empty() {
+            return;
+        }
+        // the reading just before the onset (no sensor is stuck yet at probe t − 1)
+        self.signals(t, t);
+        self.output(&w[..self.n], t - 1.0);
+        for k in onsets {
+            let sensor = self.setup.scenario.spec.stuck[k].sensor - 1;
+            self.held[k] = Some(self.y[sensor]);
+        }
+    }
+
+    /// The fault as the observer must see it, D_f⁺ (y − C x) (additive and stuck-at alike).
+    fn effective_fault(&mut self, x: &[f64]) {
+        let c = self.setup.c;
+        for k in 0..self.f_eff.len() {
+            self.f_eff[k] = (0..self.y.len())
+                .map(|i| {
+                    self.df_pinv[(k, i)]
+                        * (self.y[i] - (0..self.n).map(|j| c[(i, j)] * x[j]).sum::<f64>())
+                })
+                .sum();
         }
     }
 }
@@ -220,7 +311,7 @@ impl<P: Plant, M: PremiseMap> System for LoopSystem<'_, P, M> {
     fn rhs(&mut self, t: f64, probe: f64, w: &[f64], dw: &mut [f64]) -> Result<(), SimError> {
         self.signals(t, probe);
         let (x, z) = w.split_at(self.n);
-        self.output(x);
+        self.output(x, probe);
         let (dx, dz) = dw.split_at_mut(self.n);
         self.setup
             .runtime
@@ -299,7 +390,9 @@ fn sample<P: Plant, M: PremiseMap>(
     let mut row = vec![t];
     row.extend_from_slice(&w[..n]);
     row.extend_from_slice(&rt.xhat()[..n]);
-    row.extend_from_slice(&sys.f);
+    sys.effective_fault(&w[..n]);
+    let rt = &sys.setup.runtime;
+    row.extend_from_slice(&sys.f_eff);
     row.extend_from_slice(rt.fhat());
     row.extend_from_slice(rt.u());
     row.extend_from_slice(&sys.u_ext);
@@ -330,7 +423,13 @@ pub fn simulate<P: Plant, M: PremiseMap>(
     let nd = setup.scenario.dist.len();
     let ne = setup.runtime.state_len();
     let scenario = setup.scenario;
+    scenario.check_sensors(p)?;
+    let df_pinv = tsmodel::linalg::pseudo_inverse(setup.df)
+        .ok_or_else(|| SimError::Design("D_f has no pseudo-inverse".into()))?;
     let mut sys = LoopSystem {
+        held: vec![None; scenario.spec.stuck.len()],
+        df_pinv,
+        f_eff: vec![0.0; s],
         setup,
         n,
         y: vec![0.0; p],
@@ -363,6 +462,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
             {
                 switch_idx += 1;
             }
+            sys.capture_stuck(t, &w);
             let seg_end = match scenario.switches.get(switch_idx) {
                 Some(&sw) if sw < t_sample - 1e-12 => sw,
                 _ => t_sample,

@@ -69,6 +69,10 @@ pub enum Signal {
     Piecewise { pieces: Vec<Piece> },
     /// A formula in t, e.g. `0.3*sin(t+2)*exp(t/5)`.
     Formula { expr: String },
+    /// Seeded white noise `std · N(0, 1)`, held constant over intervals of `hold` seconds (set
+    /// `hold` to the RK4 step); the value is a pure function of (seed, ⌊t/hold⌋), so runs are
+    /// reproducible and independent of the integrator's evaluation order.
+    Noise { std: f64, seed: u64, hold: f64 },
     /// Sum of signals.
     Sum { terms: Vec<Signal> },
 }
@@ -104,6 +108,8 @@ pub enum Compiled {
         expr: Box<exmex::FlatEx<f64>>,
         uses_t: bool,
     },
+    /// See [`Signal::Noise`].
+    Noise { std: f64, seed: u64, hold: f64 },
     /// See [`Signal::Sum`].
     Sum(Vec<Compiled>),
 }
@@ -204,6 +210,19 @@ impl Signal {
                     expr: Box::new(parsed),
                 }
             }
+            Signal::Noise { std, seed, hold } => {
+                finite("noise", &[*std, *hold])?;
+                if *std < 0.0 || *hold <= 0.0 {
+                    return Err(SimError::Signal(format!(
+                        "noise: needs std ≥ 0 and hold > 0 (std {std}, hold {hold})"
+                    )));
+                }
+                Compiled::Noise {
+                    std: *std,
+                    seed: *seed,
+                    hold: *hold,
+                }
+            }
             Signal::Sum { terms } => Compiled::Sum(
                 terms
                     .iter()
@@ -212,6 +231,22 @@ impl Signal {
             ),
         })
     }
+}
+
+/// SplitMix64: a counter-based generator, so sample k of a stream needs no state.
+fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Standard normal sample k of stream `seed` (Box–Muller on two SplitMix64 uniforms).
+fn gaussian(seed: u64, k: i64) -> f64 {
+    let base = splitmix64(seed ^ splitmix64(k as u64));
+    let u1 = ((splitmix64(base) >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    let u2 = ((splitmix64(base ^ 0xD1B5_4A32_D192_ED03) >> 11) as f64) / (1u64 << 53) as f64;
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
 }
 
 fn raised_cosine(x: f64) -> f64 {
@@ -292,6 +327,9 @@ impl Compiled {
                 };
                 r.unwrap_or(f64::NAN)
             }
+            Compiled::Noise { std, seed, hold } => {
+                std * gaussian(*seed, (probe / hold).floor() as i64)
+            }
             Compiled::Sum(terms) => terms.iter().map(|s| s.value_probe(t, probe)).sum(),
         }
     }
@@ -305,7 +343,7 @@ impl Compiled {
     /// Times where the signal (or its derivative) may jump: integrators put step edges there.
     pub fn switch_times(&self, out: &mut Vec<f64>) {
         match self {
-            Compiled::Constant(_) | Compiled::Formula { .. } => {}
+            Compiled::Constant(_) | Compiled::Formula { .. } | Compiled::Noise { .. } => {}
             Compiled::Step { at, .. } => out.push(*at),
             Compiled::Ramp { from, .. } => out.push(*from),
             Compiled::Sine { on, off, ramp, .. } => out.extend([*on, on + ramp, off - ramp, *off]),
@@ -413,6 +451,38 @@ mod tests {
         assert_eq!(
             (z.value(5.0), z.value(5.25), z.value(6.0), z.value(7.5)),
             (0.0, 0.75, 1.5, 0.0)
+        );
+    }
+
+    #[test]
+    fn seeded_noise_is_reproducible_held_and_standard() {
+        let n = Signal::Noise {
+            std: 0.5,
+            seed: 7,
+            hold: 1e-3,
+        }
+        .compile()
+        .unwrap();
+        // held over each interval, identical on re-evaluation, different across seeds
+        assert_eq!(n.value(0.0101), n.value(0.0109));
+        assert_eq!(n.value(0.25), n.value(0.25));
+        let other = Signal::Noise {
+            std: 0.5,
+            seed: 8,
+            hold: 1e-3,
+        }
+        .compile()
+        .unwrap();
+        assert_ne!(n.value(0.25), other.value(0.25));
+        let samples: Vec<f64> = (0..20_000)
+            .map(|k| n.value(k as f64 * 1e-3 + 5e-4))
+            .collect();
+        let mean = samples.iter().sum::<f64>() / samples.len() as f64;
+        let var = samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / samples.len() as f64;
+        assert!(
+            mean.abs() < 0.02 && (var.sqrt() - 0.5).abs() < 0.02,
+            "mean {mean}, std {}",
+            var.sqrt()
         );
     }
 

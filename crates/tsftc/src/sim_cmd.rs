@@ -113,6 +113,7 @@ pub fn paper_scenario(sensors: Sensors) -> Scenario {
             ],
         }],
         faults,
+        stuck: Vec::new(),
     }
 }
 

@@ -141,6 +141,38 @@ faults = [{ kind = "step", at = 3.0, before = 0.0, after = 0.2 }, { kind = "ramp
         let v = m["simulations"]["ftc_faults"][key]["max"].as_f64().unwrap();
         assert!(v < 1e-9, "{key}: {v}");
     }
+    // stuck-at and seeded noise faults: the error dynamics (E1) do not contain f at all
+    let case = r#"name = "ts2"
+[simulation]
+plant = "ts"
+[scenario]
+duration = 10.0
+step = 0.001
+x0 = [0.0, 0.0]
+known_input = [{ kind = "sine", amplitude = 0.04, frequency_hz = 0.25, on = 1.0, off = 9.0, ramp = 1.0 }]
+disturbance = [{ kind = "constant", value = 0.0 }]
+faults = [{ kind = "constant", value = 0.0 }, { kind = "noise", std = 0.02, seed = 42, hold = 0.001 }]
+stuck = [{ sensor = 1, from = 2.0, to = 6.0 }]
+"#;
+    std::fs::write(dir.path().join("ts2.toml"), case).unwrap();
+    let m = metrics(dir.path(), "ts2.toml", "ts2");
+    for key in ["est_err_beta", "est_err_r", "fault_err_1", "fault_err_2"] {
+        let v = m["simulations"]["ftc_faults"][key]["max"].as_f64().unwrap();
+        assert!(v < 1e-9, "stuck/noise {key}: {v}");
+    }
+    let (h, rows) = read_csv(&dir.path().join("ts2/traces/noftc_faults.csv"));
+    let f1 = h.iter().position(|c| c == "f1 (rad/s)").unwrap();
+    let f2 = h.iter().position(|c| c == "f2 (rad/s)").unwrap();
+    // the stuck sensor shows up as an effective fault on channel 1 only while stuck
+    assert!(rows
+        .iter()
+        .filter(|r| r[0] > 2.5 && r[0] < 5.5)
+        .any(|r| r[f1].abs() > 1e-4));
+    assert!(rows
+        .iter()
+        .filter(|r| r[0] < 1.9 || r[0] > 6.1)
+        .all(|r| r[f1].abs() < 1e-12));
+    assert!(rows.iter().any(|r| r[f2].abs() > 1e-3), "noise present");
     // on the nonlinear plant the remaining error is the T–S approximation error
     let nl = metrics(dir.path(), "vehicle-paper", "nl");
     assert!(
