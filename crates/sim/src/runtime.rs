@@ -43,11 +43,15 @@ impl Dense {
     }
 
     /// `out += w · self · x`.
-    #[inline]
+    #[inline(always)]
     fn mul_add(&self, w: f64, x: &[f64], out: &mut [f64]) {
-        for (i, o) in out.iter_mut().enumerate().take(self.rows) {
-            let row = &self.v[i * self.cols..(i + 1) * self.cols];
-            *o += w * row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+        debug_assert!(out.len() >= self.rows && x.len() >= self.cols);
+        for (o, row) in out.iter_mut().zip(self.v.chunks_exact(self.cols)) {
+            let mut acc = 0.0;
+            for (a, b) in row.iter().zip(x) {
+                acc += a * b;
+            }
+            *o += w * acc;
         }
     }
 }
@@ -60,9 +64,9 @@ pub struct ObserverController {
     s: usize,
     m: usize,
     p: usize,
-    tm: Vec<Dense>,
-    tb: Vec<Dense>,
-    tn: Vec<Dense>,
+    /// Per rule `[T M_j, T B̄_j, T N_j]`, applied to `[z; u_tot; y]` in one product.
+    g: Vec<Dense>,
+    input: Vec<f64>,
     h: Dense,
     k: Vec<Dense>,
     df: Dense,
@@ -110,13 +114,24 @@ impl ObserverController {
             s,
             m,
             p,
-            tm: observer.m.iter().map(|mj| Dense::from(&(t * mj))).collect(),
-            tb: observer
-                .b_bar
-                .iter()
-                .map(|bj| Dense::from(&(t * bj)))
+            g: (0..r)
+                .map(|j| {
+                    let blocks = [
+                        t * &observer.m[j],
+                        t * &observer.b_bar[j],
+                        t * &observer.n[j],
+                    ];
+                    let cols: usize = blocks.iter().map(|b| b.ncols()).sum();
+                    let mut stacked = nalgebra::DMatrix::zeros(ne, cols);
+                    let mut c0 = 0;
+                    for b in &blocks {
+                        stacked.view_mut((0, c0), b.shape()).copy_from(b);
+                        c0 += b.ncols();
+                    }
+                    Dense::from(&stacked)
+                })
                 .collect(),
-            tn: observer.n.iter().map(|nj| Dense::from(&(t * nj))).collect(),
+            input: vec![0.0; ne + m + p],
             h: Dense::from(&observer.h),
             k: controller.k.iter().map(Dense::from).collect(),
             df: Dense::from(df),
@@ -214,12 +229,13 @@ impl ObserverController {
         for i in 0..self.m {
             self.u_tot[i] = u_ext[i] + self.u[i];
         }
+        let ne = self.n + self.s;
+        self.input[..ne].copy_from_slice(z);
+        self.input[ne..ne + self.m].copy_from_slice(&self.u_tot);
+        self.input[ne + self.m..].copy_from_slice(y);
         zdot.iter_mut().for_each(|v| *v = 0.0);
-        for j in 0..self.mu.len() {
-            let w = self.mu[j];
-            self.tm[j].mul_add(w, z, zdot);
-            self.tb[j].mul_add(w, &self.u_tot, zdot);
-            self.tn[j].mul_add(w, y, zdot);
+        for (g, &w) in self.g.iter().zip(&self.mu) {
+            g.mul_add(w, &self.input, zdot);
         }
         Ok(())
     }
