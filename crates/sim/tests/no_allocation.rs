@@ -1,0 +1,102 @@
+//! The runtime's `evaluate` is what an ECU would run: it must not allocate.
+
+use nalgebra::DMatrix;
+use sim::runtime::{Law, ObserverController};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use synth::controller::{design_controller, ControllerOptions};
+use synth::descriptor::Plant;
+use synth::observer::{design_observer, ObserverOptions, ObserverStructure};
+use tsmodel::{Membership, PremiseMap, RuleBase};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// ξ = |x_1 − u|, a stand-in for the vehicle's |α_f|.
+struct Slip;
+impl PremiseMap for Slip {
+    fn premise(&self, x: &[f64], u: &[f64]) -> f64 {
+        (u[0] - x[0]).abs()
+    }
+}
+
+#[test]
+fn evaluate_does_not_allocate() {
+    let a1 = DMatrix::from_row_slice(2, 2, &[-3.0, -1.0, 1.0, -2.5]);
+    let a2 = DMatrix::from_row_slice(2, 2, &[-0.6, -1.0, 0.7, -0.5]);
+    let b = DMatrix::from_row_slice(2, 1, &[0.3, 3.5]);
+    let c = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 1.0]);
+    let df = DMatrix::from_row_slice(2, 1, &[1.0, 0.0]);
+    let plant = Plant::new(
+        vec![a1.clone(), a2.clone()],
+        vec![b.clone(), b.clone()],
+        c.clone(),
+        DMatrix::from_row_slice(2, 1, &[0.0, 0.33]),
+        df.clone(),
+        None,
+    )
+    .unwrap();
+    let obs = design_observer(
+        &plant,
+        &ObserverOptions {
+            structure: ObserverStructure::Injection,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let ctl = design_controller(
+        &[a1, a2],
+        &[b.clone(), b],
+        &c,
+        &ControllerOptions {
+            decay: 0.1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let rules = RuleBase::new(vec![
+        Membership::GeneralizedBell {
+            a: 0.05,
+            b: 1.0,
+            c: 0.0,
+        },
+        Membership::GeneralizedBell {
+            a: 0.2,
+            b: 2.0,
+            c: 0.25,
+        },
+    ])
+    .unwrap();
+    let mut rt = ObserverController::new(&obs, &ctl, &rules, &df, Law::Ftc).unwrap();
+    let z = vec![0.01, -0.02, 0.003];
+    let mut zdot = vec![0.0; 3];
+    let y = [0.05, 0.04];
+    let u_ext = [0.02];
+    rt.evaluate(&Slip, &z, &y, &u_ext, &mut zdot).unwrap();
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for k in 0..1000 {
+        let u = [0.02 * (k as f64 * 0.01).sin()];
+        rt.evaluate(&Slip, &z, &y, &u, &mut zdot).unwrap();
+    }
+    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    assert_eq!(
+        after - before,
+        0,
+        "evaluate allocated {} times",
+        after - before
+    );
+    assert!(zdot.iter().all(|v| v.is_finite()) && rt.u()[0].is_finite());
+}
