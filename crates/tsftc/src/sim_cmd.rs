@@ -26,6 +26,9 @@ pub struct SimulationSection {
     pub integrator: IntegratorChoice,
     /// Relative tolerance of the adaptive integrator.
     pub rtol: f64,
+    /// Sample period of the adaptive integrator's traces (s); absent: the scenario step. A
+    /// coarser grid lets dp45 take long steps between switch times.
+    pub sample: Option<f64>,
 }
 
 impl Default for SimulationSection {
@@ -34,6 +37,7 @@ impl Default for SimulationSection {
             plant: PlantChoice::Nonlinear,
             integrator: IntegratorChoice::Rk4,
             rtol: 1e-9,
+            sample: None,
         }
     }
 }
@@ -173,11 +177,22 @@ pub fn run_all(
     let columns = trace_columns(&STATE_COLS, s, m, nd, ts.r());
     let integrator = match case.simulation.integrator {
         IntegratorChoice::Rk4 => Integrator::Rk4,
-        IntegratorChoice::Dp45 => Integrator::Dp45 {
-            rtol: case.simulation.rtol,
-            atol: 1e-12,
-            sample: scenario.step,
-        },
+        IntegratorChoice::Dp45 => {
+            let sample = case.simulation.sample.unwrap_or(scenario.step);
+            let sample_ok =
+                sample.is_finite() && sample >= scenario.step && sample <= scenario.duration;
+            if !sample_ok || !(case.simulation.rtol.is_finite() && case.simulation.rtol > 0.0) {
+                return Err(CliError::Input(format!(
+                    "case '{}': [simulation] needs rtol > 0 and step ≤ sample ≤ duration",
+                    case.name
+                )));
+            }
+            Integrator::Dp45 {
+                rtol: case.simulation.rtol,
+                atol: 1e-12,
+                sample,
+            }
+        }
     };
     let mut traces = Vec::new();
     let mut seconds = BTreeMap::new();
