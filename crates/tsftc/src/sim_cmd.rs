@@ -181,7 +181,7 @@ pub fn run_all(
             let sample = case.simulation.sample.unwrap_or(scenario.step);
             let sample_ok =
                 sample.is_finite() && sample >= scenario.step && sample <= scenario.duration;
-            if !sample_ok || !(case.simulation.rtol.is_finite() && case.simulation.rtol > 0.0) {
+            if !(sample_ok && case.simulation.rtol.is_finite() && case.simulation.rtol > 0.0) {
                 return Err(CliError::Input(format!(
                     "case '{}': [simulation] needs rtol > 0 and step ≤ sample ≤ duration",
                     case.name
