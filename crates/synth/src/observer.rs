@@ -329,6 +329,42 @@ fn add_hinf_lmis(
     Ok(count)
 }
 
+/// Adds the H∞ LMIs, minimises `w_γ γ² + w_λ λ²`, solves (re-centred) and rejects a point the
+/// f64 re-check does not accept. Shared by both structures.
+fn solve_hinf(
+    prob: &mut Problem,
+    plant: &Plant,
+    opts: &ObserverOptions,
+    (ptm, pti, pe): (&[Expr], &Expr, &Expr),
+    (lambda2, gamma2): (&lmi::Var, &lmi::Var),
+    step: &'static str,
+) -> Result<(lmi::Solution, LmiReport), SynthError> {
+    let e = step_err(step);
+    let count = add_hinf_lmis(
+        prob,
+        plant,
+        opts,
+        ptm,
+        pti,
+        pe,
+        &lambda2.expr(),
+        &gamma2.expr(),
+    )?;
+    let obj = gamma2
+        .expr()
+        .scale(opts.weight_gamma)
+        .add(&lambda2.expr().scale(opts.weight_lambda))
+        .map_err(&e)?;
+    prob.minimize(obj).map_err(&e)?;
+    let sol = crate::solve_recentred(prob).map_err(&e)?;
+    let mut lmi = LmiReport::from_solution(&sol);
+    lmi.lmis = count;
+    if !lmi.verified {
+        return Err(infeasible(step, &lmi));
+    }
+    Ok((sol, lmi))
+}
+
 fn check_options(opts: &ObserverOptions) -> Result<(), SynthError> {
     for (name, v) in [
         ("weight_gamma", opts.weight_gamma),
@@ -418,28 +454,14 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
     ])
     .map_err(&e)?;
     let pe = Expr::diag(&[&p11e, &p12e]);
-    let count = add_hinf_lmis(
+    let (sol, lmi) = solve_hinf(
         &mut prob,
         plant,
         opts,
-        &ptm,
-        &pti,
-        &pe,
-        &lambda2.expr(),
-        &gamma2.expr(),
+        (&ptm, &pti, &pe),
+        (&lambda2, &gamma2),
+        STEP,
     )?;
-    let obj = gamma2
-        .expr()
-        .scale(opts.weight_gamma)
-        .add(&lambda2.expr().scale(opts.weight_lambda))
-        .map_err(&e)?;
-    prob.minimize(obj).map_err(&e)?;
-    let sol = crate::solve_recentred(&prob).map_err(&e)?;
-    let mut lmi = LmiReport::from_solution(&sol);
-    lmi.lmis = count;
-    if !lmi.verified {
-        return Err(infeasible(STEP, &lmi));
-    }
     let (p11v, p12v, n1v, n2v) = (
         sol.value(&p11),
         sol.value(&p12),
@@ -547,28 +569,14 @@ fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDes
         );
     }
     let pti = pe.rmul(&(&t * &desc.i_bar)).map_err(&e)?;
-    let count = add_hinf_lmis(
+    let (sol, lmi) = solve_hinf(
         &mut prob,
         plant,
         opts,
-        &ptm,
-        &pti,
-        &pe,
-        &lambda2.expr(),
-        &gamma2.expr(),
+        (&ptm, &pti, &pe),
+        (&lambda2, &gamma2),
+        STEP,
     )?;
-    let obj = gamma2
-        .expr()
-        .scale(opts.weight_gamma)
-        .add(&lambda2.expr().scale(opts.weight_lambda))
-        .map_err(&e)?;
-    prob.minimize(obj).map_err(&e)?;
-    let sol = crate::solve_recentred(&prob).map_err(&e)?;
-    let mut lmi = LmiReport::from_solution(&sol);
-    lmi.lmis = count;
-    if !lmi.verified {
-        return Err(infeasible(STEP, &lmi));
-    }
     let p_inv = inv(STEP, "P", &sol.value(&pv))?;
     let k: Vec<DMatrix<f64>> = y.iter().map(|yj| &e_mat * &p_inv * sol.value(yj)).collect();
     let m: Vec<DMatrix<f64>> = desc

@@ -147,7 +147,7 @@ pub fn verify(design: &DesignFile) -> Result<Certificate, CliError> {
     )?)
 }
 
-fn eig_list(ev: &[[f64; 2]]) -> String {
+pub(crate) fn eig_list(ev: &[[f64; 2]]) -> String {
     ev.iter()
         .map(|z| {
             if z[1].abs() < 1e-12 {

@@ -48,19 +48,6 @@ fn stage(name: &str, figure: &str, seconds: f64) {
     println!("{name:<12} {figure:<64} {seconds:>8.3} s");
 }
 
-fn fmt_eigs(ev: &[[f64; 2]]) -> String {
-    ev.iter()
-        .map(|z| {
-            if z[1].abs() < 1e-12 {
-                format!("{:.3}", z[0])
-            } else {
-                format!("{:.3}{:+.3}i", z[0], z[1])
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
 /// The errata of the paper that the tool corrects (METHOD.md), in our words.
 pub fn errata() -> Vec<String> {
     [
@@ -294,8 +281,8 @@ pub fn html(case: &Case, p: &Pipeline, svgs: &[(String, String)]) -> String {
             format!("{:.4}", b.c),
             format!("{:.0}", f.stiffness.front[i]),
             format!("{:.0}", f.stiffness.rear[i]),
-            fmt_eigs(&f.fitted.vertex_eigenvalues[i]),
-            fmt_eigs(&f.table1.vertex_eigenvalues[i]),
+            crate::design_cmd::eig_list(&f.fitted.vertex_eigenvalues[i]),
+            crate::design_cmd::eig_list(&f.table1.vertex_eigenvalues[i]),
         ]);
     }
     h.table(
@@ -364,7 +351,11 @@ pub fn html(case: &Case, p: &Pipeline, svgs: &[(String, String)]) -> String {
         }
     }
     for (j, ev) in o.error_eigenvalues.iter().enumerate() {
-        h.p(&format!("eig(T M_{}) = [{}]", j + 1, fmt_eigs(ev)));
+        h.p(&format!(
+            "eig(T M_{}) = [{}]",
+            j + 1,
+            crate::design_cmd::eig_list(ev)
+        ));
     }
 
     h.section("controller", "Controller");
