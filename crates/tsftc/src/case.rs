@@ -76,6 +76,9 @@ pub struct Case {
     /// Plant and integrator of the simulation.
     #[serde(default)]
     pub simulation: crate::sim_cmd::SimulationSection,
+    /// Monte Carlo campaign (distributions, pass criteria).
+    #[serde(default)]
+    pub campaign: crate::campaign::CampaignSection,
 }
 
 impl Case {
@@ -117,6 +120,9 @@ impl Case {
         case.vehicle.validate().map_err(|e| section("vehicle", e))?;
         case.tyre.validate().map_err(|e| section("tyre", e))?;
         case.fit.validate().map_err(|e| section("fit", e))?;
+        case.campaign
+            .validate()
+            .map_err(|e| CliError::Input(format!("{origin}: [campaign] {e}")))?;
         if !(case.certificate.margin.is_finite() && case.certificate.margin >= 0.0) {
             return Err(CliError::Input(format!(
                 "{origin}: [certificate] margin = {}: must be finite and ≥ 0",

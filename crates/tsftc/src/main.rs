@@ -4,6 +4,8 @@
 //! failure); 2 bad input (file, key, value).
 
 mod analyze;
+mod bench;
+mod campaign;
 mod case;
 mod design_cmd;
 mod error;
@@ -91,6 +93,41 @@ enum Command {
         /// Print metrics.json on stdout.
         #[arg(long)]
         json: bool,
+        /// Replay run I of the case's campaign (sampled plant and scenario) instead.
+        #[arg(long)]
+        replay: Option<usize>,
+        /// Campaign seed for --replay (default: the case's).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Monte Carlo robustness campaign of the design on sampled nonlinear plants and scenarios.
+    #[command(args_conflicts_with_subcommands = true)]
+    Campaign {
+        /// Case file (TOML) or the name of an embedded case (default: vehicle-paper).
+        case: Option<String>,
+        /// Number of runs (default: the case's [campaign] runs).
+        #[arg(long)]
+        runs: Option<usize>,
+        /// Seed (default: the case's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Run only the runs with i mod M = K and write a shard file (K/M).
+        #[arg(long)]
+        shard: Option<String>,
+        /// Output directory (default ./tsftc-out/<case-name>/campaign/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(subcommand)]
+        action: Option<CampaignAction>,
+    },
+    /// Times every stage on the embedded case.
+    Bench {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Synthesis on raw matrices (MODEL.json as for `analyze`).
     #[command(subcommand)]
@@ -102,6 +139,18 @@ enum Command {
         /// Print the certificate as JSON.
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum CampaignAction {
+    /// Merge shard files (from directories or files) into one campaign result.
+    Merge {
+        /// Directories holding shard-*.json files, or the files themselves.
+        inputs: Vec<PathBuf>,
+        /// Output directory (default: the first input directory).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -144,6 +193,20 @@ pub(crate) enum SynthCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+fn write_campaign(
+    dir: &std::path::Path,
+    f: &campaign::ShardFile,
+    seconds: f64,
+    threads: usize,
+) -> Result<(), CliError> {
+    output::write(&dir.join("runs.csv"), campaign::runs_csv(f).as_bytes())?;
+    output::write(
+        &dir.join("summary.json"),
+        to_json(&campaign::summary(f, seconds, threads))?.as_bytes(),
+    )?;
+    output::write(&dir.join("campaign.json"), to_json(f)?.as_bytes())
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CliError> {
@@ -203,6 +266,110 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
         }
         Command::Synth(cmd) => synth_cmd::run(cmd),
+        Command::Bench { json } => bench::run(json),
+        Command::Campaign {
+            action: Some(CampaignAction::Merge { inputs, out }),
+            ..
+        } => {
+            let mut shards = Vec::new();
+            for input in &inputs {
+                let files: Vec<PathBuf> = if input.is_dir() {
+                    let mut v: Vec<PathBuf> = std::fs::read_dir(input)
+                        .map_err(|e| CliError::Input(format!("{}: {e}", input.display())))?
+                        .filter_map(|e| e.ok().map(|e| e.path()))
+                        .filter(|p| {
+                            p.file_name().is_some_and(|n| {
+                                n.to_string_lossy().starts_with("shard-")
+                                    && n.to_string_lossy().ends_with(".json")
+                            })
+                        })
+                        .collect();
+                    v.sort();
+                    v
+                } else {
+                    vec![input.clone()]
+                };
+                for f in files {
+                    let text = std::fs::read_to_string(&f)
+                        .map_err(|e| CliError::Input(format!("{}: {e}", f.display())))?;
+                    shards.push(serde_json::from_str(&text).map_err(|e| {
+                        CliError::Input(format!("{}: not a shard file: {e}", f.display()))
+                    })?);
+                }
+            }
+            let merged = campaign::merge(shards)?;
+            let dir = out
+                .or_else(|| inputs.first().filter(|p| p.is_dir()).cloned())
+                .unwrap_or_else(|| PathBuf::from("."));
+            std::fs::create_dir_all(&dir)
+                .map_err(|e| CliError::Input(format!("{}: {e}", dir.display())))?;
+            write_campaign(&dir, &merged, 0.0, rayon::current_num_threads())?;
+            println!(
+                "merged {} runs into {}",
+                merged.records.len(),
+                dir.display()
+            );
+            Ok(())
+        }
+        Command::Campaign {
+            case,
+            runs,
+            seed,
+            threads,
+            shard,
+            out,
+            action: None,
+        } => {
+            let case = case::Case::load(case.as_deref())?;
+            let runs = runs.unwrap_or(case.campaign.runs);
+            let seed = seed.unwrap_or(case.campaign.seed);
+            let shard_km = shard
+                .as_deref()
+                .map(campaign::parse_shard)
+                .transpose()?
+                .unwrap_or((0, 1));
+            let d = design_cmd::run_design(&case)?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .map_err(|e| CliError::Failed(format!("thread pool: {e}")))?;
+            let started = std::time::Instant::now();
+            let result = pool.install(|| {
+                campaign::run_campaign(
+                    &case,
+                    &d.design,
+                    &d.fit.vehicle,
+                    &d.fit.ts.fitted,
+                    runs,
+                    seed,
+                    shard_km,
+                )
+            })?;
+            let seconds = started.elapsed().as_secs_f64();
+            let dir = output::out_dir(out, &format!("{}/campaign", case.name))?;
+            if shard.is_some() {
+                let name = format!("shard-{}-of-{}.json", shard_km.0, shard_km.1);
+                output::write(&dir.join(&name), to_json(&result)?.as_bytes())?;
+                println!(
+                    "shard {}/{}: {} runs in {seconds:.2} s → {}",
+                    shard_km.0,
+                    shard_km.1,
+                    result.records.len(),
+                    dir.join(name).display()
+                );
+            } else {
+                write_campaign(&dir, &result, seconds, pool.current_num_threads())?;
+                let ftc = result.records.iter().filter(|r| r.ftc.pass).count();
+                let noftc = result.records.iter().filter(|r| r.noftc.pass).count();
+                println!(
+                    "campaign: {runs} runs in {seconds:.2} s ({:.0} runs/s, {} threads); pass FTC {ftc}/{runs}, no FTC {noftc}/{runs} → {}",
+                    runs as f64 / seconds.max(1e-9),
+                    pool.current_num_threads(),
+                    dir.display()
+                );
+            }
+            Ok(())
+        }
         Command::Run { case, out } => {
             let case = case::Case::load(case.as_deref())?;
             let target = out.unwrap_or_else(|| std::path::Path::new("tsftc-out").join(&case.name));
@@ -251,9 +418,43 @@ fn run(cli: Cli) -> Result<(), CliError> {
         },
         Command::Simulate {
             case,
+            out,
+            json,
+            replay: Some(index),
+            seed,
+            ..
+        } => {
+            let case = case::Case::load(case.as_deref())?;
+            let d = design_cmd::run_design(&case)?;
+            let seed = seed.unwrap_or(case.campaign.seed);
+            let (record, traces) = campaign::run_one(
+                &case,
+                &d.design,
+                &d.fit.vehicle,
+                &d.fit.ts.fitted,
+                index,
+                seed,
+            )?;
+            let dir = output::out_dir(out, &format!("{}/replay-{index}", case.name))?;
+            for (name, trace) in &traces {
+                output::write(&dir.join(format!("{name}.csv")), trace.to_csv().as_bytes())?;
+            }
+            let text = to_json(&record)?;
+            output::write(&dir.join("replay.json"), text.as_bytes())?;
+            if json {
+                println!("{text}");
+            } else {
+                println!("replayed run {index} (seed {seed}) into {}", dir.display());
+            }
+            Ok(())
+        }
+        Command::Simulate {
+            case,
             design,
             out,
             json,
+            replay: None,
+            ..
         } => {
             let case = case::Case::load(case.as_deref())?;
             let (fit, design) = match design {

@@ -1,0 +1,143 @@
+//! `tsftc bench`: medians of every stage on the embedded vehicle case, in one process.
+
+use crate::case::Case;
+use crate::error::CliError;
+use crate::fit_cmd::run_fit;
+use serde::Serialize;
+use sim::run::{simulate, trace_columns, Integrator, LoopSetup};
+use sim::runtime::{Law, ObserverController};
+use std::time::Instant;
+use synth::certificate::{certify, Law as CertLaw, LoopData};
+use synth::controller::design_controller_robust;
+use synth::descriptor::Plant;
+use synth::observer::design_observer;
+
+/// The JSON keys are a contract (seconds, medians).
+#[derive(Serialize)]
+struct BenchReport {
+    fit_s: f64,
+    observer_build_s: f64,
+    observer_solve_s: f64,
+    controller_s: f64,
+    certificate_s: f64,
+    simulate_20s_s: f64,
+    simulate_20s_rhs: usize,
+    campaign_1000_s: f64,
+    campaign_runs_per_s: f64,
+    threads: usize,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs the benchmark.
+pub fn run(json: bool) -> Result<(), CliError> {
+    let case = Case::load(None)?;
+    let mut fits = Vec::new();
+    let mut fit = None;
+    for _ in 0..3 {
+        let f = run_fit(&case)?;
+        fits.push(f.report.fit_seconds);
+        fit = Some(f);
+    }
+    let fit = fit.expect("three fits ran");
+    let plant = Plant::from_ts(&fit.ts.fitted, &fit.ts.uncertain_vertices)?;
+    let (mut ob, mut os, mut ct, mut ce) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut last = None;
+    for _ in 0..5 {
+        let obs = design_observer(&plant, &case.observer)?;
+        ob.push(obs.lmi.build_seconds);
+        os.push(obs.lmi.solve_seconds);
+        let t0 = Instant::now();
+        let ctl = design_controller_robust(
+            &plant.a,
+            &plant.b,
+            &fit.ts.uncertain_vertices,
+            &plant.c,
+            &case.controller,
+        )?;
+        ct.push(t0.elapsed().as_secs_f64());
+        let data = LoopData {
+            plant: plant.clone(),
+            tm: obs.m.iter().map(|m| &obs.t * m).collect(),
+            t_ibar: &obs.t * &obs.i_bar,
+            k: ctl.k.clone(),
+        };
+        let t0 = Instant::now();
+        certify(&data, CertLaw::Ftc, None, case.certificate.margin)?;
+        ce.push(t0.elapsed().as_secs_f64());
+        last = Some((obs, ctl));
+    }
+    let (obs, ctl) = last.expect("five designs ran");
+    let ts = &fit.ts.fitted;
+    let scenario = case
+        .scenario()
+        .compile(ts.n(), ts.m(), ts.nd(), ts.s())
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    let columns = trace_columns(
+        &["beta (rad)", "r (rad/s)"],
+        ts.s(),
+        ts.m(),
+        ts.nd(),
+        ts.r(),
+    );
+    let plant_nl = crate::sim_cmd::VehiclePlant(&fit.vehicle);
+    let (mut sims, mut rhs) = (Vec::new(), 0);
+    for _ in 0..5 {
+        let runtime = ObserverController::new(&obs, &ctl, &ts.rules, &ts.df, Law::Ftc)
+            .map_err(|e| CliError::Failed(e.to_string()))?;
+        let setup = LoopSetup {
+            plant: &plant_nl,
+            premise: &fit.vehicle,
+            rules: &ts.rules,
+            c: &ts.c,
+            df: &ts.df,
+            runtime,
+            scenario: &scenario,
+            with_faults: true,
+        };
+        let t0 = Instant::now();
+        let trace = simulate(setup, Integrator::Rk4, columns.clone())
+            .map_err(|e| CliError::Failed(e.to_string()))?;
+        sims.push(t0.elapsed().as_secs_f64());
+        rhs = trace.stats.rhs_evaluations;
+    }
+    let design = crate::design_cmd::run_design(&case)?;
+    let t0 = Instant::now();
+    crate::campaign::run_campaign(
+        &case,
+        &design.design,
+        &design.fit.vehicle,
+        &design.fit.ts.fitted,
+        1000,
+        case.campaign.seed,
+        (0, 1),
+    )?;
+    let campaign_s = t0.elapsed().as_secs_f64();
+    let r = BenchReport {
+        fit_s: median(fits),
+        observer_build_s: median(ob),
+        observer_solve_s: median(os),
+        controller_s: median(ct),
+        certificate_s: median(ce),
+        simulate_20s_s: median(sims),
+        simulate_20s_rhs: rhs,
+        campaign_1000_s: campaign_s,
+        campaign_runs_per_s: 1000.0 / campaign_s,
+        threads: rayon::current_num_threads(),
+    };
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&r).map_err(|e| CliError::Failed(e.to_string()))?
+        );
+    } else {
+        println!(
+            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation {:.4} s ({} rhs) | 1000-run campaign {:.2} s ({:.0} runs/s, {} threads)",
+            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads
+        );
+    }
+    Ok(())
+}

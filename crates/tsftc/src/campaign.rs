@@ -1,0 +1,787 @@
+//! `tsftc campaign`: Monte Carlo robustness runs of a fixed design on sampled nonlinear plants and
+//! scenarios, in parallel (rayon) and shardable across machines; run i's random stream depends only
+//! on (seed, i), so results do not depend on the thread count or the shard split.
+
+use crate::case::Case;
+use crate::design_cmd::DesignFile;
+use crate::error::CliError;
+use crate::sim_cmd::VehiclePlant;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sim::run::{simulate, trace_columns, Integrator, LoopSetup, Scenario, Stuck, Trace};
+use sim::runtime::{Law, ObserverController};
+use sim::signal::{End, Piece, Signal};
+use vehicle::{SingleTrack, TyreParams, VehicleParams};
+
+/// A sampled scalar.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "dist", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Dist {
+    /// Always `value`.
+    Fixed { value: f64 },
+    /// Uniform on [low, high].
+    Uniform { low: f64, high: f64 },
+    /// Normal, redrawn until inside [low, high] when bounds are given.
+    Normal {
+        mean: f64,
+        std: f64,
+        low: Option<f64>,
+        high: Option<f64>,
+    },
+    /// One of `options`, equally likely.
+    Choice { options: Vec<f64> },
+}
+
+impl Dist {
+    fn check(&self, name: &str) -> Result<(), String> {
+        let bad = |why: &str| Err(format!("{name}: {why}"));
+        match self {
+            Dist::Fixed { value } if !value.is_finite() => bad("non-finite value"),
+            Dist::Uniform { low, high } if !(low.is_finite() && high.is_finite()) => {
+                bad("non-finite bound")
+            }
+            Dist::Uniform { low, high } if low > high => {
+                bad(&format!("lower bound {low} above upper bound {high}"))
+            }
+            Dist::Normal { std, .. } if !(std.is_finite() && *std >= 0.0) => {
+                bad(&format!("std must be ≥ 0, got {std}"))
+            }
+            Dist::Normal {
+                low: Some(l),
+                high: Some(h),
+                ..
+            } if l > h => bad(&format!("lower bound {l} above upper bound {h}")),
+            Dist::Normal { mean, .. } if !mean.is_finite() => bad("non-finite mean"),
+            Dist::Choice { options } if options.is_empty() => bad("empty choice"),
+            Dist::Choice { options } if options.iter().any(|v| !v.is_finite()) => {
+                bad("non-finite option")
+            }
+            _ => Ok(()),
+        }
+    }
+
+    fn sample(&self, rng: &mut StdRng) -> f64 {
+        match self {
+            Dist::Fixed { value } => *value,
+            Dist::Uniform { low, high } => {
+                if high > low {
+                    rng.random_range(*low..=*high)
+                } else {
+                    *low
+                }
+            }
+            Dist::Normal {
+                mean,
+                std,
+                low,
+                high,
+            } => {
+                let (lo, hi) = (
+                    low.unwrap_or(f64::NEG_INFINITY),
+                    high.unwrap_or(f64::INFINITY),
+                );
+                for _ in 0..1000 {
+                    let (u1, u2): (f64, f64) = (
+                        rng.random_range(f64::EPSILON..1.0),
+                        rng.random_range(0.0..1.0),
+                    );
+                    let v = mean
+                        + std * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+                    if v >= lo && v <= hi {
+                        return v;
+                    }
+                }
+                mean.clamp(lo, hi)
+            }
+            Dist::Choice { options } => options[rng.random_range(0..options.len())],
+        }
+    }
+}
+
+/// Fault kinds a run may draw.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultKind {
+    /// Eq. (41) as in the case's scenario.
+    Paper,
+    /// A constant offset on [onset, onset + duration).
+    Bias,
+    /// A ramp reaching `magnitude` at the end of [onset, onset + duration).
+    Drift,
+    /// The sensor holds its reading on [onset, onset + duration).
+    Stuck,
+    /// Seeded white noise of standard deviation magnitude/3 on [onset, onset + duration) (RK4).
+    Noise,
+    /// Three bias pulses inside [onset, onset + duration).
+    Intermittent,
+    /// No fault.
+    None,
+}
+
+/// `[campaign]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CampaignSection {
+    /// Runs when `--runs` is not given.
+    pub runs: usize,
+    /// Seed when `--seed` is not given.
+    pub seed: u64,
+    /// Road friction of the plant's tyres (the design keeps its own).
+    pub mu_peak: Dist,
+    /// Plant speed U (m/s).
+    pub speed: Dist,
+    /// Plant mass (kg).
+    pub mass: Dist,
+    /// Plant yaw inertia (kg·m²).
+    pub yaw_inertia: Dist,
+    /// Magic-formula C of the plant.
+    pub shape_c: Dist,
+    /// Magic-formula E of the plant.
+    pub curvature_e: Dist,
+    /// Factor on the disturbance amplitude.
+    pub disturbance_scale: Dist,
+    /// Shift of the disturbance in time (s).
+    pub disturbance_shift: Dist,
+    /// Fault kinds drawn with equal probability.
+    pub fault_kinds: Vec<FaultKind>,
+    /// Fault channel (1-based, column of D_f; for stuck-at: the sensor).
+    pub fault_channel: Dist,
+    /// Fault magnitude (rad/s).
+    pub fault_magnitude: Dist,
+    /// Fault onset (s).
+    pub fault_onset: Dist,
+    /// Fault duration (s).
+    pub fault_duration: Dist,
+    /// Pass criteria.
+    pub pass: PassCriteria,
+    /// "dp45" (adaptive, rtol 1e-6, samples every `sample` s) or "rk4" (1 kHz); noise faults always use RK4.
+    pub integrator: String,
+    /// Sample period of the adaptive integrator (s).
+    pub sample: f64,
+}
+
+/// A run passes when every limit holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PassCriteria {
+    /// max |β| (rad).
+    pub max_beta: f64,
+    /// max |r| (rad/s).
+    pub max_r: f64,
+    /// max |r̂ − r| (rad/s).
+    pub max_est_err_r: f64,
+    /// max |r − r_faultfree| (rad/s).
+    pub max_dev_r: f64,
+}
+
+impl Default for PassCriteria {
+    fn default() -> Self {
+        Self {
+            max_beta: 0.15,
+            max_r: 1.0,
+            max_est_err_r: 0.5,
+            max_dev_r: 0.15,
+        }
+    }
+}
+
+impl Default for CampaignSection {
+    fn default() -> Self {
+        let u = |low, high| Dist::Uniform { low, high };
+        Self {
+            runs: 200,
+            seed: 1,
+            mu_peak: u(0.7, 1.0),
+            speed: Dist::Normal {
+                mean: 20.0,
+                std: 1.5,
+                low: Some(16.0),
+                high: Some(24.0),
+            },
+            mass: u(1400.0, 1650.0),
+            yaw_inertia: u(2800.0, 3300.0),
+            shape_c: Dist::Fixed { value: 1.3 },
+            curvature_e: Dist::Fixed { value: -1.0 },
+            disturbance_scale: u(0.5, 1.5),
+            disturbance_shift: u(-1.0, 1.0),
+            fault_kinds: vec![
+                FaultKind::Paper,
+                FaultKind::Bias,
+                FaultKind::Drift,
+                FaultKind::Stuck,
+                FaultKind::Noise,
+                FaultKind::Intermittent,
+                FaultKind::None,
+            ],
+            fault_channel: Dist::Choice {
+                options: vec![1.0, 2.0],
+            },
+            fault_magnitude: u(0.05, 0.3),
+            fault_onset: u(2.0, 12.0),
+            fault_duration: u(2.0, 6.0),
+            pass: PassCriteria::default(),
+            integrator: "dp45".into(),
+            sample: 0.05,
+        }
+    }
+}
+
+impl CampaignSection {
+    /// Validates every distribution and limit; errors name the key.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, d) in [
+            ("mu_peak", &self.mu_peak),
+            ("speed", &self.speed),
+            ("mass", &self.mass),
+            ("yaw_inertia", &self.yaw_inertia),
+            ("shape_c", &self.shape_c),
+            ("curvature_e", &self.curvature_e),
+            ("disturbance_scale", &self.disturbance_scale),
+            ("disturbance_shift", &self.disturbance_shift),
+            ("fault_channel", &self.fault_channel),
+            ("fault_magnitude", &self.fault_magnitude),
+            ("fault_onset", &self.fault_onset),
+            ("fault_duration", &self.fault_duration),
+        ] {
+            d.check(name)?;
+        }
+        if self.fault_kinds.is_empty() {
+            return Err("fault_kinds: empty choice".into());
+        }
+        if !matches!(self.integrator.as_str(), "dp45" | "rk4") {
+            return Err(format!(
+                "integrator: '{}' is not dp45 or rk4",
+                self.integrator
+            ));
+        }
+        if !(self.sample.is_finite() && self.sample > 0.0) {
+            return Err(format!("sample: must be positive, got {}", self.sample));
+        }
+        let p = &self.pass;
+        if [p.max_beta, p.max_r, p.max_est_err_r, p.max_dev_r]
+            .iter()
+            .any(|v| !(v.is_finite() && *v > 0.0))
+        {
+            return Err("pass: every limit must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// Metrics of one law in one run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LawMetrics {
+    /// max |β| (rad).
+    pub max_beta: f64,
+    /// max |r| (rad/s).
+    pub max_r: f64,
+    /// max |r̂ − r| (rad/s).
+    pub est_err_r: f64,
+    /// max |r − r_ref| (rad/s), reference: FTC without faults on the same plant.
+    pub dev_r: f64,
+    /// RMS of u (rad).
+    pub u_rms: f64,
+    /// All pass criteria hold.
+    pub pass: bool,
+}
+
+/// One run: what was sampled and what happened.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// Run index.
+    pub index: usize,
+    /// Seed of its random stream.
+    pub stream_seed: u64,
+    /// Sampled parameters, in the order of [`PARAM_NAMES`].
+    pub params: Vec<f64>,
+    /// Fault kind.
+    pub fault: FaultKind,
+    /// FTC law.
+    pub ftc: LawMetrics,
+    /// Without FTC.
+    pub noftc: LawMetrics,
+    /// Worst ratio of an FTC metric to its pass limit (> 1: failed); ranks the worst runs.
+    pub ftc_severity: f64,
+}
+
+/// Names of the sampled parameters (runs.csv columns).
+pub const PARAM_NAMES: [&str; 12] = [
+    "mu_peak",
+    "speed",
+    "mass",
+    "yaw_inertia",
+    "shape_c",
+    "curvature_e",
+    "disturbance_scale",
+    "disturbance_shift",
+    "fault_channel",
+    "fault_magnitude",
+    "fault_onset",
+    "fault_duration",
+];
+
+/// The stream seed of run i (SplitMix64 of seed and i).
+pub fn stream_seed(seed: u64, i: usize) -> u64 {
+    let mut z = seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn shifted(s: &Signal, shift: f64, scale: f64) -> Signal {
+    match s {
+        Signal::Trapezoid {
+            level,
+            start,
+            end,
+            ramp,
+        } => Signal::Trapezoid {
+            level: level * scale,
+            start: start + shift,
+            end: end + shift,
+            ramp: *ramp,
+        },
+        Signal::Sum { terms } => Signal::Sum {
+            terms: terms.iter().map(|t| shifted(t, shift, scale)).collect(),
+        },
+        other => Signal::Sum {
+            terms: vec![other.clone()],
+        },
+    }
+}
+
+fn window(from: f64, to: f64, signal: Signal) -> Signal {
+    Signal::Piecewise {
+        pieces: vec![Piece {
+            from,
+            to,
+            from_end: End::Closed,
+            to_end: End::Open,
+            signal: Box::new(signal),
+        }],
+    }
+}
+
+/// The sampled plant and scenario of a run.
+struct Sampled {
+    params: Vec<f64>,
+    fault: FaultKind,
+    vehicle: VehicleParams,
+    tyre: TyreParams,
+    scenario: Scenario,
+    use_rk4: bool,
+}
+
+fn sample_run(case: &Case, c: &CampaignSection, seed: u64, s: usize) -> Sampled {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let params: Vec<f64> = [
+        &c.mu_peak,
+        &c.speed,
+        &c.mass,
+        &c.yaw_inertia,
+        &c.shape_c,
+        &c.curvature_e,
+        &c.disturbance_scale,
+        &c.disturbance_shift,
+        &c.fault_channel,
+        &c.fault_magnitude,
+        &c.fault_onset,
+        &c.fault_duration,
+    ]
+    .iter()
+    .map(|d| d.sample(&mut rng))
+    .collect();
+    let fault = c.fault_kinds[rng.random_range(0..c.fault_kinds.len())];
+    let vehicle = VehicleParams {
+        speed: params[1],
+        mass: params[2],
+        yaw_inertia: params[3],
+        ..case.vehicle.clone()
+    };
+    let tyre = TyreParams {
+        mu_peak: params[0],
+        shape_c: params[4],
+        curvature_e: params[5],
+    };
+    let mut scenario = case.scenario();
+    scenario.disturbance = scenario
+        .disturbance
+        .iter()
+        .map(|d| shifted(d, params[7], params[6]))
+        .collect();
+    let channel = (params[8].round().max(1.0) as usize).min(s) - 1;
+    let (mag, on, dur) = (params[9], params[10], params[11]);
+    let zero = Signal::Constant { value: 0.0 };
+    if fault != FaultKind::Paper {
+        scenario.faults = vec![zero.clone(); s];
+    }
+    let f = match fault {
+        FaultKind::Paper | FaultKind::None | FaultKind::Stuck => None,
+        FaultKind::Bias => Some(window(on, on + dur, Signal::Constant { value: mag })),
+        FaultKind::Drift => Some(window(
+            on,
+            on + dur,
+            Signal::Ramp {
+                from: on,
+                slope: mag / dur,
+            },
+        )),
+        FaultKind::Noise => Some(window(
+            on,
+            on + dur,
+            Signal::Noise {
+                std: mag / 3.0,
+                seed,
+                hold: scenario.step,
+            },
+        )),
+        FaultKind::Intermittent => Some(Signal::Sum {
+            terms: (0..3)
+                .map(|k| {
+                    window(
+                        on + k as f64 * dur / 3.0,
+                        on + (k as f64 + 0.4) * dur / 3.0,
+                        Signal::Constant { value: mag },
+                    )
+                })
+                .collect(),
+        }),
+    };
+    if let Some(f) = f {
+        scenario.faults[channel] = f;
+    }
+    if fault == FaultKind::Stuck {
+        scenario.stuck = vec![Stuck {
+            sensor: channel + 1,
+            from: on,
+            to: on + dur,
+        }];
+    }
+    Sampled {
+        params,
+        fault,
+        vehicle,
+        tyre,
+        scenario,
+        use_rk4: fault == FaultKind::Noise || c.integrator == "rk4",
+    }
+}
+
+fn law_metrics(t: &Trace, reference: &Trace, pass: &PassCriteria) -> LawMetrics {
+    let max_abs = |v: Vec<f64>| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let (beta, r, rh, rr, u) = (
+        t.column("beta (rad)"),
+        t.column("r (rad/s)"),
+        t.column("r (rad/s) est"),
+        reference.column("r (rad/s)"),
+        t.column("u1 (rad)"),
+    );
+    let est = r
+        .iter()
+        .zip(&rh)
+        .map(|(a, b)| (b - a).abs())
+        .fold(0.0, f64::max);
+    let dev = r
+        .iter()
+        .zip(&rr)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    let (max_beta, max_r) = (max_abs(beta), max_abs(r));
+    let u_rms = (u.iter().map(|v| v * v).sum::<f64>() / u.len().max(1) as f64).sqrt();
+    let ok = |v: f64, lim: f64| v.is_finite() && v <= lim;
+    LawMetrics {
+        max_beta,
+        max_r,
+        est_err_r: est,
+        dev_r: dev,
+        u_rms,
+        pass: ok(max_beta, pass.max_beta)
+            && ok(max_r, pass.max_r)
+            && ok(est, pass.max_est_err_r)
+            && ok(dev, pass.max_dev_r),
+    }
+}
+
+/// A failed simulation (e.g. a diverging plant) counts as a failed run with infinite metrics.
+fn failed_metrics() -> LawMetrics {
+    LawMetrics {
+        max_beta: f64::INFINITY,
+        max_r: f64::INFINITY,
+        est_err_r: f64::INFINITY,
+        dev_r: f64::INFINITY,
+        u_rms: f64::INFINITY,
+        pass: false,
+    }
+}
+
+/// Runs run i; with `traces` the three traces are returned too (replay).
+pub fn run_one(
+    case: &Case,
+    design: &DesignFile,
+    nominal: &SingleTrack,
+    ts: &tsmodel::TsModel,
+    i: usize,
+    seed: u64,
+) -> Result<(RunRecord, Vec<(String, Trace)>), CliError> {
+    let c = &case.campaign;
+    let s = ts.s();
+    let ss = stream_seed(seed, i);
+    let sampled = sample_run(case, c, ss, s);
+    let plant_vehicle =
+        SingleTrack::new(&sampled.vehicle, &sampled.tyre, case.model.disturbance_unit).map_err(
+            |e| CliError::Input(format!("campaign run {i}: sampled plant is invalid: {e}")),
+        )?;
+    let compiled = sampled
+        .scenario
+        .compile(ts.n(), ts.m(), ts.nd(), s)
+        .map_err(|e| CliError::Input(format!("campaign run {i}: {e}")))?;
+    let integrator = if sampled.use_rk4 {
+        Integrator::Rk4
+    } else {
+        Integrator::Dp45 {
+            rtol: 1e-6,
+            atol: 1e-10,
+            sample: c.sample,
+        }
+    };
+    let columns = trace_columns(&["beta (rad)", "r (rad/s)"], s, ts.m(), ts.nd(), ts.r());
+    let plant = VehiclePlant(&plant_vehicle);
+    let mut traces = Vec::new();
+    for (name, law, with_faults) in [
+        ("ftc_faultfree", Law::Ftc, false),
+        ("ftc_faults", Law::Ftc, true),
+        ("noftc_faults", Law::NoFtc, true),
+    ] {
+        let runtime =
+            ObserverController::new(&design.observer, &design.controller, &ts.rules, &ts.df, law)
+                .map_err(|e| CliError::Failed(e.to_string()))?;
+        // the observer's premise uses the NOMINAL vehicle: the design does not know the sampled one
+        let setup = LoopSetup {
+            plant: &plant,
+            premise: nominal,
+            rules: &ts.rules,
+            c: &ts.c,
+            df: &ts.df,
+            runtime,
+            scenario: &compiled,
+            with_faults,
+        };
+        traces.push((
+            name.to_string(),
+            simulate(setup, integrator, columns.clone()).ok(),
+        ));
+    }
+    let metrics = |k: usize| match (&traces[k].1, &traces[0].1) {
+        (Some(t), Some(r)) => law_metrics(t, r, &c.pass),
+        _ => failed_metrics(),
+    };
+    let ftc = metrics(1);
+    let p = &c.pass;
+    let ftc_severity = [
+        ftc.max_beta / p.max_beta,
+        ftc.max_r / p.max_r,
+        ftc.est_err_r / p.max_est_err_r,
+        ftc.dev_r / p.max_dev_r,
+    ]
+    .iter()
+    .copied()
+    .fold(0.0, f64::max);
+    let record = RunRecord {
+        index: i,
+        stream_seed: ss,
+        params: sampled.params,
+        fault: sampled.fault,
+        ftc,
+        noftc: metrics(2),
+        ftc_severity,
+    };
+    Ok((
+        record,
+        traces
+            .into_iter()
+            .filter_map(|(n, t)| t.map(|t| (n, t)))
+            .collect(),
+    ))
+}
+
+/// A shard of a campaign (or a whole one): what `--shard` writes and `merge` reads.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ShardFile {
+    /// Case name.
+    pub case: String,
+    /// Campaign seed.
+    pub seed: u64,
+    /// Total runs of the campaign.
+    pub runs: usize,
+    /// `[K, M]`: runs with i mod M = K.
+    pub shard: [usize; 2],
+    /// The records, in index order.
+    pub records: Vec<RunRecord>,
+}
+
+/// Runs the shard's runs in parallel; records come back in index order whatever the threads.
+pub fn run_campaign(
+    case: &Case,
+    design: &DesignFile,
+    nominal: &SingleTrack,
+    ts: &tsmodel::TsModel,
+    runs: usize,
+    seed: u64,
+    shard: (usize, usize),
+) -> Result<ShardFile, CliError> {
+    let (k, m) = shard;
+    let indices: Vec<usize> = (0..runs).filter(|i| i % m == k).collect();
+    let records: Result<Vec<RunRecord>, CliError> = indices
+        .par_iter()
+        .map(|&i| run_one(case, design, nominal, ts, i, seed).map(|(r, _)| r))
+        .collect();
+    Ok(ShardFile {
+        case: case.name.clone(),
+        seed,
+        runs,
+        shard: [k, m],
+        records: records?,
+    })
+}
+
+/// Merges shards into one campaign; every index must appear exactly once.
+pub fn merge(shards: Vec<ShardFile>) -> Result<ShardFile, CliError> {
+    let first = shards
+        .first()
+        .ok_or_else(|| CliError::Input("merge: no shard files".into()))?;
+    let (case, seed, runs) = (first.case.clone(), first.seed, first.runs);
+    let mut records = Vec::new();
+    for s in &shards {
+        if s.case != case || s.seed != seed || s.runs != runs {
+            return Err(CliError::Input(format!(
+                "merge: shard {:?} is from another campaign (case {}, seed {}, runs {})",
+                s.shard, s.case, s.seed, s.runs
+            )));
+        }
+        records.extend(s.records.iter().cloned());
+    }
+    records.sort_by_key(|r| r.index);
+    for (expected, r) in records.iter().enumerate() {
+        if r.index != expected {
+            return Err(CliError::Input(format!(
+                "merge: run {expected} is missing or duplicated (found {})",
+                r.index
+            )));
+        }
+    }
+    if records.len() != runs {
+        return Err(CliError::Input(format!(
+            "merge: {} of {runs} runs present",
+            records.len()
+        )));
+    }
+    Ok(ShardFile {
+        case,
+        seed,
+        runs,
+        shard: [0, 1],
+        records,
+    })
+}
+
+/// runs.csv text, in run-index order.
+pub fn runs_csv(f: &ShardFile) -> String {
+    let mut s = String::from("index,stream_seed,");
+    s += &PARAM_NAMES.join(",");
+    s += ",fault";
+    for law in ["ftc", "noftc"] {
+        for m in ["max_beta", "max_r", "est_err_r", "dev_r", "u_rms", "pass"] {
+            s += &format!(",{law}_{m}");
+        }
+    }
+    s.push('\n');
+    for r in &f.records {
+        s += &format!("{},{}", r.index, r.stream_seed);
+        for p in &r.params {
+            s += &format!(",{p:.9e}");
+        }
+        s += &format!(
+            ",{}",
+            serde_json::to_value(r.fault)
+                .ok()
+                .and_then(|v| v.as_str().map(String::from))
+                .unwrap_or_default()
+        );
+        for m in [&r.ftc, &r.noftc] {
+            s += &format!(
+                ",{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{}",
+                m.max_beta, m.max_r, m.est_err_r, m.dev_r, m.u_rms, m.pass
+            );
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn quantiles(mut v: Vec<f64>) -> serde_json::Value {
+    v.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        v.get(((v.len() as f64 - 1.0) * p).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    serde_json::json!({"p05": q(0.05), "p50": q(0.5), "p95": q(0.95), "max": v.last().copied().unwrap_or(f64::NAN)})
+}
+
+/// summary.json of a campaign.
+pub fn summary(f: &ShardFile, seconds: f64, threads: usize) -> serde_json::Value {
+    let n = f.records.len().max(1) as f64;
+    let rate = |sel: fn(&RunRecord) -> bool| f.records.iter().filter(|r| sel(r)).count() as f64 / n;
+    let mut q = serde_json::Map::new();
+    for (name, get) in [
+        (
+            "max_beta",
+            (|m: &LawMetrics| m.max_beta) as fn(&LawMetrics) -> f64,
+        ),
+        ("max_r", |m| m.max_r),
+        ("est_err_r", |m| m.est_err_r),
+        ("dev_r", |m| m.dev_r),
+        ("u_rms", |m| m.u_rms),
+    ] {
+        q.insert(
+            name.into(),
+            serde_json::json!({
+                "ftc": quantiles(f.records.iter().map(|r| get(&r.ftc)).collect()),
+                "noftc": quantiles(f.records.iter().map(|r| get(&r.noftc)).collect()),
+            }),
+        );
+    }
+    let mut worst: Vec<&RunRecord> = f.records.iter().collect();
+    worst.sort_by(|a, b| {
+        b.ftc_severity
+            .total_cmp(&a.ftc_severity)
+            .then(a.index.cmp(&b.index))
+    });
+    let worst: Vec<_> = worst
+        .iter()
+        .take(5)
+        .map(|r| serde_json::json!({"index": r.index, "seed": f.seed, "stream_seed": r.stream_seed, "fault": r.fault, "ftc_severity": r.ftc_severity, "ftc": r.ftc, "replay": format!("tsftc simulate {} --replay {} --seed {}", f.case, r.index, f.seed)}))
+        .collect();
+    serde_json::json!({
+        "case": f.case, "seed": f.seed, "runs": f.records.len(),
+        "pass_rate": {"ftc": rate(|r| r.ftc.pass), "noftc": rate(|r| r.noftc.pass)},
+        "quantiles": q, "worst": worst, "seconds": seconds, "threads": threads,
+        "runs_per_s": f.records.len() as f64 / seconds.max(1e-9),
+    })
+}
+
+/// `K/M` of `--shard`.
+pub fn parse_shard(s: &str) -> Result<(usize, usize), CliError> {
+    let bad = || CliError::Input(format!("--shard '{s}': expected K/M with 0 ≤ K < M"));
+    let (k, m) = s.split_once('/').ok_or_else(bad)?;
+    let (k, m): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        m.trim().parse().map_err(|_| bad())?,
+    );
+    if m == 0 || k >= m {
+        return Err(bad());
+    }
+    Ok((k, m))
+}

@@ -1,0 +1,197 @@
+//! `tsftc campaign`: determinism across threads and shards, zero spread = simulate, replay, and
+//! bad [campaign] sections.
+
+use std::process::Command;
+
+fn tsftc(args: &[&str], cwd: &std::path::Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tsftc"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the binary runs")
+}
+
+fn ok(o: std::process::Output) -> std::process::Output {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+#[test]
+fn results_do_not_depend_on_threads_or_shards() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(tsftc(
+        &[
+            "campaign",
+            "--runs",
+            "9",
+            "--seed",
+            "5",
+            "--threads",
+            "1",
+            "--out",
+            "t1",
+        ],
+        d,
+    ));
+    ok(tsftc(
+        &[
+            "campaign",
+            "--runs",
+            "9",
+            "--seed",
+            "5",
+            "--threads",
+            "2",
+            "--out",
+            "t2",
+        ],
+        d,
+    ));
+    for k in 0..3 {
+        ok(tsftc(
+            &[
+                "campaign",
+                "--runs",
+                "9",
+                "--seed",
+                "5",
+                "--shard",
+                &format!("{k}/3"),
+                "--out",
+                "shards",
+            ],
+            d,
+        ));
+    }
+    ok(tsftc(
+        &["campaign", "merge", "shards", "--out", "merged"],
+        d,
+    ));
+    let t1 = std::fs::read_to_string(d.join("t1/runs.csv")).unwrap();
+    assert_eq!(t1.lines().count(), 10);
+    assert_eq!(
+        t1,
+        std::fs::read_to_string(d.join("t2/runs.csv")).unwrap(),
+        "1 vs 2 threads"
+    );
+    assert_eq!(
+        t1,
+        std::fs::read_to_string(d.join("merged/runs.csv")).unwrap(),
+        "3 shards merged vs unsharded"
+    );
+    // a missing shard is an error
+    std::fs::remove_file(d.join("shards/shard-1-of-3.json")).unwrap();
+    assert_eq!(
+        tsftc(&["campaign", "merge", "shards", "--out", "m2"], d)
+            .status
+            .code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn zero_spread_reproduces_simulate_and_replay_reproduces_a_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let case = r#"name = "zero"
+[campaign]
+integrator = "rk4"
+mu_peak = { dist = "fixed", value = 1.0 }
+speed = { dist = "fixed", value = 20.0 }
+mass = { dist = "fixed", value = 1500.0 }
+yaw_inertia = { dist = "fixed", value = 3000.0 }
+disturbance_scale = { dist = "fixed", value = 1.0 }
+disturbance_shift = { dist = "fixed", value = 0.0 }
+fault_kinds = ["paper"]
+"#;
+    std::fs::write(d.join("zero.toml"), case).unwrap();
+    ok(tsftc(
+        &["campaign", "zero.toml", "--runs", "2", "--out", "c"],
+        d,
+    ));
+    let m: serde_json::Value = serde_json::from_slice(
+        &ok(tsftc(&["simulate", "zero.toml", "--out", "s", "--json"], d)).stdout,
+    )
+    .unwrap();
+    let c: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("c/campaign.json")).unwrap()).unwrap();
+    let rec = &c["records"][0];
+    let est = m["simulations"]["ftc_faults"]["est_err_r"]["max"]
+        .as_f64()
+        .unwrap();
+    let dev = m["simulations"]["noftc_faults"]["dev_r"]["max"]
+        .as_f64()
+        .unwrap();
+    assert_eq!(
+        rec["ftc"]["est_err_r"].as_f64().unwrap(),
+        est,
+        "zero-spread FTC estimation error"
+    );
+    assert_eq!(
+        rec["noftc"]["dev_r"].as_f64().unwrap(),
+        dev,
+        "zero-spread no-FTC deviation"
+    );
+    // replay of the listed worst run gives the same record
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("c/summary.json")).unwrap()).unwrap();
+    let worst = summary["worst"][0]["index"].as_u64().unwrap() as usize;
+    let replay: serde_json::Value = serde_json::from_slice(
+        &ok(tsftc(
+            &[
+                "simulate",
+                "zero.toml",
+                "--replay",
+                &worst.to_string(),
+                "--out",
+                "r",
+                "--json",
+            ],
+            d,
+        ))
+        .stdout,
+    )
+    .unwrap();
+    assert_eq!(replay, c["records"][worst]);
+}
+
+#[test]
+fn bad_campaign_sections_are_input_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "neg.toml",
+            "[campaign]\nspeed = { dist = \"normal\", mean = 20.0, std = -1.0 }\n",
+            "std",
+        ),
+        (
+            "empty.toml",
+            "[campaign]\nfault_channel = { dist = \"choice\", options = [] }\n",
+            "empty choice",
+        ),
+        (
+            "bounds.toml",
+            "[campaign]\nmass = { dist = \"uniform\", low = 2000.0, high = 1000.0 }\n",
+            "lower bound",
+        ),
+        (
+            "kind.toml",
+            "[campaign]\nfault_kinds = [\"meteor\"]\n",
+            "meteor",
+        ),
+    ];
+    for (file, text, needle) in cases {
+        std::fs::write(dir.path().join(file), format!("name = \"b\"\n{text}")).unwrap();
+        let o = tsftc(&["campaign", file, "--runs", "1"], dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{file}: {err}");
+        assert!(err.contains(needle), "{file}: {err}");
+    }
+    assert_eq!(
+        tsftc(&["campaign", "--shard", "3/3", "--runs", "1"], dir.path())
+            .status
+            .code(),
+        Some(2)
+    );
+}
