@@ -192,8 +192,11 @@ impl Scenario {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
 pub enum Integrator {
-    /// Fixed-step RK4 at the scenario's step.
+    /// Fixed-step RK4 at the scenario's step, sampled at every step.
     Rk4,
+    /// Fixed-step RK4 at the scenario's step, sampled every `sample` seconds (a multiple of the
+    /// step; for campaigns that need no dense traces).
+    Rk4Sampled { sample: f64 },
     /// Dormand–Prince 5(4) with tolerances; samples every `sample` seconds.
     Dp45 { rtol: f64, atol: f64, sample: f64 },
 }
@@ -446,7 +449,9 @@ pub fn simulate<P: Plant, M: PremiseMap>(
     let duration = scenario.spec.duration;
     let period = match integrator {
         Integrator::Rk4 => scenario.spec.step,
-        Integrator::Dp45 { sample, .. } => sample,
+        Integrator::Rk4Sampled { sample } | Integrator::Dp45 { sample, .. } => {
+            sample.max(scenario.spec.step)
+        }
     };
     let samples = (duration / period).round() as usize;
     let mut rows = Vec::with_capacity(samples + 1);
@@ -468,7 +473,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
                 _ => t_sample,
             };
             match integrator {
-                Integrator::Rk4 => rk4_segment(
+                Integrator::Rk4 | Integrator::Rk4Sampled { .. } => rk4_segment(
                     &mut sys,
                     t,
                     seg_end,

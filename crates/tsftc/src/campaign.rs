@@ -156,9 +156,9 @@ pub struct CampaignSection {
     pub fault_duration: Dist,
     /// Pass criteria.
     pub pass: PassCriteria,
-    /// "dp45" (adaptive, rtol 1e-6, samples every `sample` s) or "rk4" (1 kHz); noise faults always use RK4.
+    /// "dp45" (adaptive, rtol 1e-6) or "rk4" (at the scenario step); noise faults always use RK4.
     pub integrator: String,
-    /// Sample period of the adaptive integrator (s).
+    /// Sample period of the metrics (s); maxima are taken over these samples.
     pub sample: f64,
 }
 
@@ -537,8 +537,12 @@ pub fn run_one(
         .scenario
         .compile(ts.n(), ts.m(), ts.nd(), s)
         .map_err(|e| CliError::Input(format!("campaign run {i}: {e}")))?;
-    let integrator = if sampled.use_rk4 {
+    // "rk4" reproduces `simulate` exactly (dense samples); noise faults need fixed steps but not
+    // dense samples; everything else runs adaptively.
+    let integrator = if c.integrator == "rk4" {
         Integrator::Rk4
+    } else if sampled.use_rk4 {
+        Integrator::Rk4Sampled { sample: c.sample }
     } else {
         Integrator::Dp45 {
             rtol: 1e-6,
