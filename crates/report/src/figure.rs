@@ -18,15 +18,29 @@ pub struct LineStyle {
     pub dashed: bool,
     /// Stroke width in pixels.
     pub width: u32,
+    /// Draw the points as filled circles, without a line (scatter).
+    #[serde(default)]
+    pub markers: bool,
 }
 
 impl LineStyle {
+    /// Filled circles of palette colour `color`, no line.
+    pub fn markers(color: usize) -> Self {
+        Self {
+            color,
+            dashed: false,
+            width: 3,
+            markers: true,
+        }
+    }
+
     /// A solid line of palette colour `color`.
     pub fn solid(color: usize) -> Self {
         Self {
             color,
             dashed: false,
             width: 2,
+            markers: false,
         }
     }
     /// A dashed line of palette colour `color`.
@@ -35,6 +49,7 @@ impl LineStyle {
             color,
             dashed: true,
             width: 2,
+            markers: false,
         }
     }
 }
@@ -157,7 +172,12 @@ fn draw_panel<DB: DrawingBackend>(
                 .zip(s.y.iter().copied())
                 .filter(|(_, y)| y.is_finite())
                 .collect();
-        let anno = if s.style.dashed {
+        let anno = if s.style.markers {
+            let r = s.style.width;
+            chart
+                .draw_series(points.iter().map(|&p| Circle::new(p, r, color.filled())))
+                .map_err(|e| e.to_string())?
+        } else if s.style.dashed {
             chart
                 .draw_series(DashedLineSeries::new(points, 8, 5, style))
                 .map_err(|e| e.to_string())?

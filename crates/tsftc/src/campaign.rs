@@ -789,3 +789,102 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), CliError> {
     }
     Ok((k, m))
 }
+
+/// Step outline of a histogram of `values` on `[0, hi]` with `bins` bins.
+fn histogram(
+    values: &[f64],
+    hi: f64,
+    bins: usize,
+    label: &str,
+    style: report::LineStyle,
+) -> report::Series {
+    let width = hi / bins as f64;
+    let mut counts = vec![0usize; bins];
+    for &v in values.iter().filter(|v| v.is_finite()) {
+        counts[((v / width) as usize).min(bins - 1)] += 1;
+    }
+    let (mut x, mut y) = (vec![0.0], vec![0.0]);
+    for (k, &c) in counts.iter().enumerate() {
+        x.extend([k as f64 * width, (k + 1) as f64 * width]);
+        y.extend([c as f64, c as f64]);
+    }
+    x.push(hi);
+    y.push(0.0);
+    report::Series {
+        label: label.into(),
+        x,
+        y,
+        style,
+    }
+}
+
+/// Histograms of key metrics (FTC vs no FTC) and pass/fail over μ_peak × U.
+pub fn figures(f: &ShardFile) -> Vec<report::Figure> {
+    use report::{Figure, LineStyle, Panel, Series};
+    let metric = |name: &str, unit: &str, get: fn(&LawMetrics) -> f64| {
+        let (a, b): (Vec<f64>, Vec<f64>) = f
+            .records
+            .iter()
+            .map(|r| (get(&r.ftc), get(&r.noftc)))
+            .unzip();
+        let hi = a
+            .iter()
+            .chain(&b)
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max)
+            .max(1e-12)
+            * 1.0001;
+        Panel {
+            title: format!("{name} over {} runs", f.records.len()),
+            x_label: format!("{name} ({unit})"),
+            y_label: "runs".into(),
+            series: vec![
+                histogram(&a, hi, 30, "with FTC", LineStyle::solid(0)),
+                histogram(&b, hi, 30, "without FTC", LineStyle::dashed(1)),
+            ],
+            y_range: None,
+        }
+    };
+    let scatter = |law: &str, get: fn(&RunRecord) -> bool| {
+        let (pass, fail): (Vec<&RunRecord>, Vec<&RunRecord>) =
+            f.records.iter().partition(|r| get(r));
+        let pts = |v: &[&RunRecord], label: &str, color: usize| Series {
+            label: label.into(),
+            x: v.iter().map(|r| r.params[0]).collect(),
+            y: v.iter().map(|r| r.params[1]).collect(),
+            style: LineStyle::markers(color),
+        };
+        Panel {
+            title: format!("pass / fail {law}"),
+            x_label: "road friction μ_peak (-)".into(),
+            y_label: "speed U (m/s)".into(),
+            series: vec![pts(&pass, "pass", 2), pts(&fail, "fail", 1)],
+            y_range: None,
+        }
+    };
+    vec![
+        Figure {
+            name: "campaign-histograms".into(),
+            panels: vec![
+                metric("max |r|", "rad/s", |m| m.max_r),
+                metric("max |r − r_ref|", "rad/s", |m| m.dev_r),
+                metric("max |r est − r|", "rad/s", |m| m.est_err_r),
+                metric("max |β|", "rad", |m| m.max_beta),
+            ],
+            columns: 2,
+            width: 1400,
+            height: 900,
+        },
+        Figure {
+            name: "campaign-pass-map".into(),
+            panels: vec![
+                scatter("with FTC", |r| r.ftc.pass),
+                scatter("without FTC", |r| r.noftc.pass),
+            ],
+            columns: 2,
+            width: 1400,
+            height: 520,
+        },
+    ]
+}

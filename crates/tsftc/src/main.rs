@@ -206,7 +206,11 @@ fn write_campaign(
         &dir.join("summary.json"),
         to_json(&campaign::summary(f, seconds, threads))?.as_bytes(),
     )?;
-    output::write(&dir.join("campaign.json"), to_json(f)?.as_bytes())
+    output::write(&dir.join("campaign.json"), to_json(f)?.as_bytes())?;
+    for fig in campaign::figures(f) {
+        output::figure(&fig, dir)?;
+    }
+    Ok(())
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CliError> {
