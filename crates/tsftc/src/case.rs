@@ -76,8 +76,12 @@ pub struct Case {
     /// Plant and integrator of the simulation.
     #[serde(default)]
     pub simulation: crate::sim_cmd::SimulationSection,
-    /// Monte Carlo campaign (distributions, pass criteria).
-    #[serde(default)]
+    /// Monte Carlo campaign (distributions, pass criteria); absent: the defaults, and `run`
+    /// includes no campaign.
+    #[serde(default, rename = "campaign")]
+    pub campaign_section: Option<crate::campaign::CampaignSection>,
+    /// The campaign settings in force (the section, or the defaults).
+    #[serde(skip)]
     pub campaign: crate::campaign::CampaignSection,
 }
 
@@ -108,7 +112,7 @@ pub const DEFAULT_CASE: &str = "vehicle-paper";
 impl Case {
     /// Parses and validates TOML text; `origin` names the file in messages.
     pub fn parse(origin: &str, text: &str) -> Result<Self, CliError> {
-        let case: Case = toml::from_str(text)
+        let mut case: Case = toml::from_str(text)
             .map_err(|e| CliError::Input(format!("{origin}: {}", e.to_string().trim_end())))?;
         if case.name.trim().is_empty() || case.name.contains(['/', '\\']) {
             return Err(CliError::Input(format!(
@@ -120,6 +124,7 @@ impl Case {
         case.vehicle.validate().map_err(|e| section("vehicle", e))?;
         case.tyre.validate().map_err(|e| section("tyre", e))?;
         case.fit.validate().map_err(|e| section("fit", e))?;
+        case.campaign = case.campaign_section.clone().unwrap_or_default();
         case.campaign
             .validate()
             .map_err(|e| CliError::Input(format!("{origin}: [campaign] {e}")))?;

@@ -40,6 +40,8 @@ pub struct Summary {
     pub ftc_fault_invariance: [f64; 2],
     /// For an injection-observer case: the paper structure on the same truth.
     pub comparison: Option<serde_json::Value>,
+    /// The campaign summary, when the case has a `[campaign]` section.
+    pub campaign: Option<serde_json::Value>,
     /// Seconds per stage.
     pub timings: BTreeMap<String, f64>,
 }
@@ -93,6 +95,8 @@ pub struct Pipeline {
     pub sim: SimOutcome,
     /// Comparison with the paper structure (injection cases).
     pub comparison: Option<(DesignFile, SimOutcome)>,
+    /// The campaign, when the case has a `[campaign]` section: results and seconds.
+    pub campaign: Option<(crate::campaign::ShardFile, f64)>,
 }
 
 /// Runs every stage, printing one line per stage.
@@ -177,11 +181,35 @@ pub fn pipeline(case: &Case) -> Result<Pipeline, CliError> {
         }
         None => None,
     };
+    let campaign = match &case.campaign_section {
+        Some(c) => {
+            let t0 = Instant::now();
+            let result = crate::campaign::run_campaign(
+                case,
+                &d.design,
+                &d.fit.vehicle,
+                &d.fit.ts.fitted,
+                c.runs,
+                c.seed,
+                (0, 1),
+            )?;
+            let seconds = t0.elapsed().as_secs_f64();
+            let pass = result.records.iter().filter(|r| r.ftc.pass).count();
+            stage(
+                "campaign",
+                &format!("{} runs: FTC passes {pass}/{}", c.runs, c.runs),
+                seconds,
+            );
+            Some((result, seconds))
+        }
+        None => None,
+    };
     Ok(Pipeline {
         fit: d.fit,
         design: d.design,
         sim,
         comparison,
+        campaign,
     })
 }
 
@@ -451,6 +479,39 @@ pub fn html(case: &Case, p: &Pipeline, svgs: &[(String, String)]) -> String {
         h.figure(svg, caption);
     }
 
+    if let Some((c, seconds)) = &p.campaign {
+        h.section("campaign", "Robustness campaign");
+        let n = c.records.len().max(1);
+        let rate = |f: fn(&crate::campaign::RunRecord) -> bool| {
+            format!(
+                "{:.1} %",
+                100.0 * c.records.iter().filter(|r| f(r)).count() as f64 / n as f64
+            )
+        };
+        h.p(&format!(
+            "{} sampled nonlinear plants and scenarios (seed {}), {:.1} s; the design is fixed.",
+            c.records.len(),
+            c.seed,
+            seconds
+        ));
+        h.table(
+            &["law", "pass rate"],
+            &[
+                vec!["with FTC".into(), rate(|r| r.ftc.pass)],
+                vec!["without FTC".into(), rate(|r| r.noftc.pass)],
+            ],
+        );
+        for (name, svg) in svgs.iter().filter(|(n, _)| n.starts_with("campaign")) {
+            h.figure(
+                svg,
+                if name == "campaign-pass-map" {
+                    "Pass / fail over road friction and speed."
+                } else {
+                    "Distributions of key metrics, FTC vs no FTC."
+                },
+            );
+        }
+    }
     h.section(
         "errata",
         "What the paper got wrong, and what the tool does instead",
@@ -491,6 +552,10 @@ pub fn summary(case: &Case, p: &Pipeline) -> Summary {
         simulations: p.sim.runs.clone(),
         ftc_fault_invariance: p.sim.ftc_fault_invariance,
         comparison,
+        campaign: p
+            .campaign
+            .as_ref()
+            .map(|(c, secs)| crate::campaign::summary(c, *secs, rayon::current_num_threads())),
         timings,
     }
 }
@@ -502,6 +567,9 @@ pub fn run(case: &Case, target: &Path) -> Result<bool, CliError> {
     let s = p.fit.ts.fitted.s();
     let mut figs = vec![tyre_figure(&p.fit)];
     figs.extend(figures(&p.sim, s));
+    if let Some((c, _)) = &p.campaign {
+        figs.extend(crate::campaign::figures(c));
+    }
     let mut svgs = Vec::new();
     for fig in &figs {
         svgs.push((
@@ -526,6 +594,12 @@ pub fn run(case: &Case, target: &Path) -> Result<bool, CliError> {
             output::write(
                 &traces.join(format!("{name}.csv")),
                 trace.to_csv().as_bytes(),
+            )?;
+        }
+        if let Some((c, _)) = &p.campaign {
+            output::write(
+                &dir.join("campaign-runs.csv"),
+                crate::campaign::runs_csv(c).as_bytes(),
             )?;
         }
         Ok(())

@@ -210,3 +210,36 @@ fn cases_lists_and_writes_embedded_cases() {
         Some(2)
     );
 }
+
+#[test]
+fn a_case_with_a_campaign_section_gets_the_campaign_in_its_report() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("c.toml"),
+        "name = \"c\"\n[campaign]\nruns = 4\nseed = 3\n",
+    )
+    .unwrap();
+    let o = tsftc(&["run", "c.toml", "--out", "c"], dir.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .any(|l| l.starts_with("campaign")));
+    let out = dir.path().join("c");
+    let s = summary(&out);
+    assert_eq!(s["campaign"]["runs"], 4);
+    assert!(s["campaign"]["pass_rate"]["ftc"].is_number());
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let dom = tl::parse(&html, tl::ParserOptions::default()).unwrap();
+    assert!(dom.get_element_by_id("campaign").is_some());
+    assert_eq!(
+        std::fs::read_to_string(out.join("campaign-runs.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        5
+    );
+    // the embedded cases carry no explicit section: their report has none
+    let o = tsftc(&["run", "--out", "p"], dir.path());
+    assert!(o.status.success());
+    assert!(summary(&dir.path().join("p"))["campaign"].is_null());
+}
