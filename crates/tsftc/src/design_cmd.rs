@@ -172,16 +172,10 @@ fn cert_line(name: &str, c: &Certificate) -> String {
     )
 }
 
-/// The readable summary.
-pub fn summary(d: &DesignFile) -> String {
-    let mut s = format!("design ({})\n", d.case);
-    s += "structure:\n";
-    for line in &d.structure.statements {
-        s += &format!("  * {line}\n");
-    }
-    let o = &d.observer;
-    s += &format!(
-        "observer ({:?}, {:?}): γ = {:.4}, λ = {:.4}, det E = {:.3e}, cond E = {:.1}, {} LMIs, {} in {} it., worst eig {:.2e}\n",
+/// One line on the observer: structure, γ, λ, E, LMI statistics and the worst re-checked eigenvalue.
+pub(crate) fn observer_line(o: &ObserverDesign) -> String {
+    format!(
+        "{:?} structure, {:?} variant: γ = {:.4}, λ = {:.4}, det E = {:.3e}, cond E = {:.1}; {} LMIs, solver {} in {} iterations, worst re-evaluated eigenvalue {:.2e}",
         o.structure,
         o.variant,
         o.gamma,
@@ -192,7 +186,18 @@ pub fn summary(d: &DesignFile) -> String {
         o.lmi.status,
         o.lmi.iterations,
         o.lmi.worst_eigenvalue.unwrap_or(f64::NAN)
-    );
+    )
+}
+
+/// The readable summary.
+pub fn summary(d: &DesignFile) -> String {
+    let mut s = format!("design ({})\n", d.case);
+    s += "structure:\n";
+    for line in &d.structure.statements {
+        s += &format!("  * {line}\n");
+    }
+    let o = &d.observer;
+    s += &format!("observer: {}\n", observer_line(o));
     for (j, ev) in o.error_eigenvalues.iter().enumerate() {
         s += &format!("  eig(T M_{}) = [{}]\n", j + 1, eig_list(ev));
     }

@@ -342,19 +342,7 @@ pub fn html(case: &Case, p: &Pipeline, svgs: &[(String, String)]) -> String {
 
     h.section("observer", "Observer");
     let o = &d.observer;
-    h.p(&format!(
-        "Structure {:?}, variant {:?}: γ = {:.4}, λ = {:.4}; det E = {:.3e}, cond E = {:.1}; {} LMIs, solver {} in {} iterations, worst re-evaluated eigenvalue {:.2e}.",
-        o.structure,
-        o.variant,
-        o.gamma,
-        o.lambda,
-        o.det_e,
-        o.cond_e,
-        o.lmi.lmis,
-        o.lmi.status,
-        o.lmi.iterations,
-        o.lmi.worst_eigenvalue.unwrap_or(f64::NAN)
-    ));
+    h.p(&format!("{}.", crate::design_cmd::observer_line(o)));
     h.pre(&format!(
         "E =\n{}",
         matrix_text(&tsmodel::rows::to_rows(&o.e))

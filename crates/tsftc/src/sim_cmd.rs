@@ -300,6 +300,17 @@ pub fn figures(out: &SimOutcome, s: usize) -> Vec<Figure> {
     };
     let (ftc, ftc0, noftc) = (get("ftc_faults"), get("ftc_faultfree"), get("noftc_faults"));
     let deg = 180.0 / std::f64::consts::PI;
+    // one state of a faulty run against the fault-free FTC run, in degrees
+    let state_panel = |title: &str, y_label: &str, run: &Trace, col: &str, color: usize| {
+        panel(
+            title,
+            y_label,
+            vec![
+                series(run, col, "faulty", LineStyle::solid(color), deg),
+                series(ftc0, col, "fault-free", LineStyle::dashed(7), deg),
+            ],
+        )
+    };
     let fig = |name: &str, panels: Vec<Panel>| Figure {
         name: name.into(),
         panels,
@@ -390,38 +401,10 @@ pub fn figures(out: &SimOutcome, s: usize) -> Vec<Figure> {
         Figure {
             name: "fig5-states".into(),
             panels: vec![
-                panel(
-                    "sideslip without FTC",
-                    "β (deg)",
-                    vec![
-                        series(noftc, "beta (rad)", "faulty", LineStyle::solid(1), deg),
-                        series(ftc0, "beta (rad)", "fault-free", LineStyle::dashed(7), deg),
-                    ],
-                ),
-                panel(
-                    "sideslip with FTC",
-                    "β (deg)",
-                    vec![
-                        series(ftc, "beta (rad)", "faulty", LineStyle::solid(0), deg),
-                        series(ftc0, "beta (rad)", "fault-free", LineStyle::dashed(7), deg),
-                    ],
-                ),
-                panel(
-                    "yaw rate without FTC",
-                    "r (deg/s)",
-                    vec![
-                        series(noftc, "r (rad/s)", "faulty", LineStyle::solid(1), deg),
-                        series(ftc0, "r (rad/s)", "fault-free", LineStyle::dashed(7), deg),
-                    ],
-                ),
-                panel(
-                    "yaw rate with FTC",
-                    "r (deg/s)",
-                    vec![
-                        series(ftc, "r (rad/s)", "faulty", LineStyle::solid(0), deg),
-                        series(ftc0, "r (rad/s)", "fault-free", LineStyle::dashed(7), deg),
-                    ],
-                ),
+                state_panel("sideslip without FTC", "β (deg)", noftc, "beta (rad)", 1),
+                state_panel("sideslip with FTC", "β (deg)", ftc, "beta (rad)", 0),
+                state_panel("yaw rate without FTC", "r (deg/s)", noftc, "r (rad/s)", 1),
+                state_panel("yaw rate with FTC", "r (deg/s)", ftc, "r (rad/s)", 0),
             ],
             columns: 2,
             width: 1400,
