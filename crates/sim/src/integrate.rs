@@ -26,11 +26,15 @@ pub struct Stats {
     pub rejected: usize,
 }
 
-/// Scratch for the integrators (allocated once per run).
+/// Scratch for the integrators (allocated once per run). It also carries the first-same-as-last
+/// state: when [`Scratch::first_ready`] is true, [`Scratch::first`] holds `F(t, w)` at the current
+/// `(t, w)`, valid for the probe side of the next step, and the next step re-uses it instead of
+/// evaluating it again.
 pub struct Scratch {
     k: [Vec<f64>; 7],
     tmp: Vec<f64>,
     err: Vec<f64>,
+    first_ready: bool,
 }
 
 impl Scratch {
@@ -40,7 +44,43 @@ impl Scratch {
             k: std::array::from_fn(|_| vec![0.0; n]),
             tmp: vec![0.0; n],
             err: vec![0.0; n],
+            first_ready: false,
         }
+    }
+
+    /// Whether [`Scratch::first`] holds `F(t, w)` at the current point. When it does, that was
+    /// also the last right-hand side evaluated, so the system's internal outputs (the
+    /// controller's u, the estimates) belong to `(t, w)`. After [`dp45_segment`] it does; after
+    /// [`rk4_segment`] it does not.
+    pub fn first_ready(&self) -> bool {
+        self.first_ready
+    }
+
+    /// The buffer of `F(t, w)` at the current point.
+    pub fn first(&self) -> &[f64] {
+        &self.k[0]
+    }
+
+    /// Evaluates `F(t, w)` with `probe` into the first buffer and marks it ready for a next step
+    /// whose probe side gives the same signal values (`reusable`).
+    pub fn evaluate_first(
+        &mut self,
+        sys: &mut impl System,
+        t: f64,
+        probe: f64,
+        w: &[f64],
+        reusable: bool,
+        stats: &mut Stats,
+    ) -> Result<(), SimError> {
+        sys.rhs(t, probe, w, &mut self.k[0])?;
+        stats.rhs_evaluations += 1;
+        self.first_ready = reusable;
+        Ok(())
+    }
+
+    /// Forgets the stored `F(t, w)` (the next step starts on the other side of a switch).
+    pub fn invalidate_first(&mut self) {
+        self.first_ready = false;
     }
 }
 
@@ -56,7 +96,10 @@ pub fn rk4_step(
     let probe = t + 0.5 * h;
     let n = w.len();
     let [k1, k2, k3, k4, ..] = &mut sc.k;
-    sys.rhs(t, probe, w, k1)?;
+    if !std::mem::take(&mut sc.first_ready) {
+        sys.rhs(t, probe, w, k1)?;
+        stats.rhs_evaluations += 1;
+    }
     for i in 0..n {
         sc.tmp[i] = w[i] + 0.5 * h * k1[i];
     }
@@ -72,7 +115,7 @@ pub fn rk4_step(
     for i in 0..n {
         w[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }
-    stats.rhs_evaluations += 4;
+    stats.rhs_evaluations += 3;
     stats.steps += 1;
     Ok(())
 }
@@ -139,7 +182,9 @@ const E: [f64; 7] = [
 ];
 
 /// Adaptive Dormand–Prince 5(4) from `t0` to `t1` (one smooth segment) with relative and
-/// absolute tolerances; `h` carries the step-size guess in and out.
+/// absolute tolerances; `h` carries the step-size guess in and out. First same as last: the
+/// seventh stage of an accepted step is the first of the next, and at return the last
+/// right-hand side evaluated is `F(t1, w)`, kept in [`Scratch::first`].
 #[allow(clippy::too_many_arguments)]
 pub fn dp45_segment(
     sys: &mut impl System,
@@ -158,8 +203,12 @@ pub fn dp45_segment(
     let h_min = 1e-12 * (1.0 + t1.abs());
     while t < t1 - 1e-14 * (1.0 + t1.abs()) {
         let step = h.min(t1 - t);
-        // stages (no FSAL re-use: segments restart cleanly at switch times)
-        for s in 0..7 {
+        if !sc.first_ready {
+            sys.rhs(t, probe, w, &mut sc.k[0])?;
+            stats.rhs_evaluations += 1;
+            sc.first_ready = true;
+        }
+        for s in 1..7 {
             for i in 0..n {
                 let mut acc = w[i];
                 for (j, a) in A[s].iter().enumerate().take(s) {
@@ -171,7 +220,7 @@ pub fn dp45_segment(
             let _ = head;
             sys.rhs(t + C[s] * step, probe, &sc.tmp, &mut tail[0])?;
         }
-        stats.rhs_evaluations += 7;
+        stats.rhs_evaluations += 6;
         // error estimate; stage 7 input (tmp) is the 5th-order solution
         let mut err = 0.0f64;
         for i in 0..n {
@@ -188,6 +237,7 @@ pub fn dp45_segment(
         if err <= 1.0 {
             t += step;
             w.copy_from_slice(&sc.tmp);
+            sc.k.swap(0, 6);
             stats.steps += 1;
             let factor = if err == 0.0 {
                 5.0
@@ -270,5 +320,11 @@ mod tests {
             "{w:?} vs {x:?}"
         );
         assert!(st.steps > 5);
+        // first same as last: one initial evaluation, then six per attempted step
+        assert_eq!(st.rhs_evaluations, 1 + 6 * (st.steps + st.rejected));
+        assert!(sc.first_ready());
+        let mut f = [0.0; 2];
+        Linear.rhs(2.0, 2.0, &w, &mut f).unwrap();
+        assert_eq!(sc.first(), &f[..]);
     }
 }

@@ -100,9 +100,22 @@ pub struct CompiledScenario {
     faults: Vec<Compiled>,
     /// Sorted switch times inside (0, duration).
     pub switches: Vec<f64>,
+    /// Intervals where a signal is rough (held noise), inside [0, duration].
+    pub rough: Vec<(f64, f64)>,
 }
 
 impl CompiledScenario {
+    /// Whether `t` is a switch time (signals may take other values from its two sides).
+    pub fn is_switch(&self, t: f64) -> bool {
+        let k = self.switches.partition_point(|&sw| sw < t - 1e-12);
+        self.switches.get(k).is_some_and(|&sw| sw <= t + 1e-12)
+    }
+
+    /// Whether the open interval (t0, t1) meets a rough interval.
+    pub fn is_rough(&self, t0: f64, t1: f64) -> bool {
+        self.rough.iter().any(|&(a, b)| a < t1 && b > t0)
+    }
+
     /// Checks the stuck-at sensors against the number of outputs.
     pub fn check_sensors(&self, p: usize) -> Result<(), SimError> {
         match self
@@ -178,12 +191,22 @@ impl Scenario {
         switches.retain(|&t| t > 0.0 && t < self.duration && t.is_finite());
         switches.sort_by(f64::total_cmp);
         switches.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        let mut rough = Vec::new();
+        for s in known.iter().chain(&dist).chain(&faults) {
+            s.rough_intervals(&mut rough);
+        }
+        let rough = rough
+            .into_iter()
+            .map(|(a, b)| (a.max(0.0), b.min(self.duration)))
+            .filter(|(a, b)| a < b)
+            .collect();
         Ok(CompiledScenario {
             spec: self.clone(),
             known,
             dist,
             faults,
             switches,
+            rough,
         })
     }
 }
@@ -197,7 +220,8 @@ pub enum Integrator {
     /// Fixed-step RK4 at the scenario's step, sampled every `sample` seconds (a multiple of the
     /// step; for campaigns that need no dense traces).
     Rk4Sampled { sample: f64 },
-    /// Dormand–Prince 5(4) with tolerances; samples every `sample` seconds.
+    /// Dormand–Prince 5(4) with tolerances; samples every `sample` seconds. Where a signal is
+    /// rough (held noise jumps at every hold), fixed-step RK4 at the scenario's step takes over.
     Dp45 { rtol: f64, atol: f64, sample: f64 },
 }
 
@@ -232,6 +256,7 @@ struct LoopSystem<'a, P: Plant, M: PremiseMap> {
     u_ext: Vec<f64>,
     d: Vec<f64>,
     u_tot: Vec<f64>,
+    row_len: usize,
 }
 
 impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
@@ -381,16 +406,13 @@ pub fn trace_columns(state_names: &[&str], s: usize, m: usize, nd: usize, r: usi
     c
 }
 
-fn sample<P: Plant, M: PremiseMap>(
-    sys: &mut LoopSystem<'_, P, M>,
-    t: f64,
-    w: &[f64],
-    dw: &mut [f64],
-) -> Result<Vec<f64>, SimError> {
-    sys.rhs(t, t, w, dw)?;
+/// The trace row at `(t, w)`: the caller has just evaluated the right-hand side there, so the
+/// runtime's outputs and the loop's signals belong to this point.
+fn sample<P: Plant, M: PremiseMap>(sys: &mut LoopSystem<'_, P, M>, t: f64, w: &[f64]) -> Vec<f64> {
     let n = sys.n;
     let rt = &sys.setup.runtime;
-    let mut row = vec![t];
+    let mut row = Vec::with_capacity(sys.row_len);
+    row.push(t);
     row.extend_from_slice(&w[..n]);
     row.extend_from_slice(&rt.xhat()[..n]);
     sys.effective_fault(&w[..n]);
@@ -401,17 +423,22 @@ fn sample<P: Plant, M: PremiseMap>(
     row.extend_from_slice(&sys.u_ext);
     row.extend_from_slice(&sys.d);
     let xi_true = sys.setup.premise.premise(&w[..n], &sys.u_tot);
-    let mu_true = sys
+    let r = rt.mu().len();
+    let start = row.len();
+    row.resize(start + r, 0.0);
+    if sys
         .setup
         .rules
-        .weights(xi_true)
-        .unwrap_or_else(|_| vec![f64::NAN; rt.mu().len()]);
-    row.extend_from_slice(&mu_true);
+        .weights_into(xi_true, &mut row[start..])
+        .is_err()
+    {
+        row[start..].iter_mut().for_each(|v| *v = f64::NAN);
+    }
     row.extend_from_slice(rt.mu());
     let xi_est = sys.setup.premise.premise(&rt.xhat()[..n], &sys.u_tot);
     row.push(xi_true);
     row.push(xi_est);
-    Ok(row)
+    row
 }
 
 /// Runs one closed loop over the scenario and returns the sampled trace.
@@ -440,10 +467,10 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         u_ext: vec![0.0; m],
         d: vec![0.0; nd],
         u_tot: vec![0.0; m],
+        row_len: columns.len(),
     };
     let mut w = vec![0.0; n + ne];
     w[..n].copy_from_slice(&scenario.spec.x0);
-    let mut dw = vec![0.0; n + ne];
     let mut sc = Scratch::new(n + ne);
     let mut stats = Stats::default();
     let duration = scenario.spec.duration;
@@ -455,7 +482,9 @@ pub fn simulate<P: Plant, M: PremiseMap>(
     };
     let samples = (duration / period).round() as usize;
     let mut rows = Vec::with_capacity(samples + 1);
-    rows.push(sample(&mut sys, 0.0, &w, &mut dw)?);
+    // A signal may switch at t = 0 itself, so the first derivative is not re-used.
+    sc.evaluate_first(&mut sys, 0.0, 0.0, &w, false, &mut stats)?;
+    rows.push(sample(&mut sys, 0.0, &w));
     let mut h_guess = 1e-3;
     let mut t = 0.0;
     let mut switch_idx = 0;
@@ -472,23 +501,28 @@ pub fn simulate<P: Plant, M: PremiseMap>(
                 Some(&sw) if sw < t_sample - 1e-12 => sw,
                 _ => t_sample,
             };
+            let rough = scenario.is_rough(t, seg_end);
+            if rough || scenario.is_switch(t) {
+                // the stored F(t, w) was evaluated from the other side of t
+                sc.invalidate_first();
+            }
             match integrator {
-                Integrator::Rk4 | Integrator::Rk4Sampled { .. } => rk4_segment(
-                    &mut sys,
-                    t,
-                    seg_end,
-                    scenario.spec.step,
-                    &mut w,
-                    &mut sc,
-                    &mut stats,
-                )?,
-                Integrator::Dp45 { rtol, atol, .. } => dp45_segment(
+                Integrator::Dp45 { rtol, atol, .. } if !rough => dp45_segment(
                     &mut sys,
                     t,
                     seg_end,
                     rtol,
                     atol,
                     &mut h_guess,
+                    &mut w,
+                    &mut sc,
+                    &mut stats,
+                )?,
+                _ => rk4_segment(
+                    &mut sys,
+                    t,
+                    seg_end,
+                    scenario.spec.step,
                     &mut w,
                     &mut sc,
                     &mut stats,
@@ -502,7 +536,14 @@ pub fn simulate<P: Plant, M: PremiseMap>(
                 "the state became non-finite by t = {t:.3} s"
             )));
         }
-        rows.push(sample(&mut sys, t, &w, &mut dw)?);
+        // The sample takes the values at t as written (probe t). Away from switch times that is
+        // what the last stage already evaluated (DP45, first same as last); otherwise evaluate,
+        // and the next step re-uses it unless t is a switch or noise is on.
+        if !sc.first_ready() || scenario.is_switch(t) {
+            let reusable = !scenario.is_switch(t);
+            sc.evaluate_first(&mut sys, t, t, &w, reusable, &mut stats)?;
+        }
+        rows.push(sample(&mut sys, t, &w));
     }
     Ok(Trace {
         columns,

@@ -285,8 +285,12 @@ impl Compiled {
                 if probe < *on || probe > *off {
                     return 0.0;
                 }
-                let env = if *ramp > 0.0 {
-                    raised_cosine((t - on) / ramp).min(raised_cosine((off - t) / ramp))
+                // Only the ramp t is in needs its cosine: min of the two ramps, without computing
+                // the one that is 1.
+                let env = if *ramp > 0.0 && t < on + ramp {
+                    raised_cosine((t - on) / ramp)
+                } else if *ramp > 0.0 && t > off - ramp {
+                    raised_cosine((off - t) / ramp)
                 } else {
                     1.0
                 };
@@ -338,6 +342,29 @@ impl Compiled {
     #[inline]
     pub fn value(&self, t: f64) -> f64 {
         self.value_probe(t, t)
+    }
+
+    /// Appends the time intervals on which this signal is rough (held noise jumps at every hold
+    /// boundary, which are not switch times): an adaptive integrator cannot step across them, so
+    /// fixed-step RK4 integrates there. Piece ends bound a piece's intervals.
+    pub fn rough_intervals(&self, out: &mut Vec<(f64, f64)>) {
+        match self {
+            Compiled::Noise { .. } => out.push((f64::NEG_INFINITY, f64::INFINITY)),
+            Compiled::Piecewise(pieces) => {
+                for (from, to, _, _, s) in pieces {
+                    let mut inner = Vec::new();
+                    s.rough_intervals(&mut inner);
+                    out.extend(
+                        inner
+                            .into_iter()
+                            .map(|(a, b)| (a.max(*from), b.min(*to)))
+                            .filter(|(a, b)| a < b),
+                    );
+                }
+            }
+            Compiled::Sum(terms) => terms.iter().for_each(|s| s.rough_intervals(out)),
+            _ => {}
+        }
     }
 
     /// Times where the signal (or its derivative) may jump: integrators put step edges there.
@@ -440,6 +467,25 @@ mod tests {
         assert!(
             (s.value(10.0) - 0.04 * (2.0 * std::f64::consts::PI * 0.25 * 9.0).sin()).abs() < 1e-15
         );
+        // the envelope is the smaller of the two raised-cosine ramps, everywhere (also when the
+        // ramps meet in the middle)
+        for (on, off, ramp) in [(1.0, 19.0, 1.0), (2.0, 4.0, 1.0), (0.0, 3.0, 0.7)] {
+            let s = Signal::Sine {
+                amplitude: 0.04,
+                frequency_hz: 0.25,
+                on,
+                off,
+                ramp,
+            }
+            .compile()
+            .unwrap();
+            for k in 0..=4000 {
+                let t = on + (off - on) * k as f64 / 4000.0;
+                let env = raised_cosine((t - on) / ramp).min(raised_cosine((off - t) / ramp));
+                let want = 0.04 * env * (2.0 * std::f64::consts::PI * 0.25 * (t - on)).sin();
+                assert!((s.value(t) - want).abs() < 1e-17, "t = {t}");
+            }
+        }
         let z = Signal::Trapezoid {
             level: 1.5,
             start: 5.0,

@@ -22,6 +22,9 @@ struct BenchReport {
     certificate_s: f64,
     simulate_20s_s: f64,
     simulate_20s_rhs: usize,
+    simulate_20s_dp45_s: f64,
+    simulate_20s_dp45_rhs: usize,
+    campaign_runs: usize,
     campaign_1000_s: f64,
     campaign_runs_per_s: f64,
     threads: usize,
@@ -33,7 +36,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Runs the benchmark.
-pub fn run(json: bool) -> Result<(), CliError> {
+pub fn run(json: bool, campaign_runs: usize) -> Result<(), CliError> {
     let case = Case::load(None)?;
     let mut fits = Vec::new();
     let mut fit = None;
@@ -84,48 +87,68 @@ pub fn run(json: bool) -> Result<(), CliError> {
         ts.r(),
     );
     let plant_nl = crate::sim_cmd::VehiclePlant(&fit.vehicle);
-    let (mut sims, mut rhs) = (Vec::new(), 0);
-    for _ in 0..5 {
-        let runtime = ObserverController::new(&obs, &ctl, &ts.rules, &ts.df, Law::Ftc)
-            .map_err(|e| CliError::Failed(e.to_string()))?;
-        let setup = LoopSetup {
-            plant: &plant_nl,
-            premise: &fit.vehicle,
-            rules: &ts.rules,
-            c: &ts.c,
-            df: &ts.df,
-            runtime,
-            scenario: &scenario,
-            with_faults: true,
-        };
-        let t0 = Instant::now();
-        let trace = simulate(setup, Integrator::Rk4, columns.clone())
-            .map_err(|e| CliError::Failed(e.to_string()))?;
-        sims.push(t0.elapsed().as_secs_f64());
-        rhs = trace.stats.rhs_evaluations;
-    }
-    let design = crate::design_cmd::run_design(&case)?;
-    let t0 = Instant::now();
-    crate::campaign::run_campaign(
-        &case,
-        &design.design,
-        &design.fit.vehicle,
-        &design.fit.ts.fitted,
-        1000,
-        case.campaign.seed,
-        (0, 1),
+    // One 20 s run with dense (1 kHz) traces, timed including the trace; `repeats` for a median.
+    let time_simulation = |integrator: Integrator, repeats: usize| {
+        let (mut times, mut rhs) = (Vec::new(), 0);
+        for _ in 0..repeats {
+            let runtime = ObserverController::new(&obs, &ctl, &ts.rules, &ts.df, Law::Ftc)
+                .map_err(|e| CliError::Failed(e.to_string()))?;
+            let setup = LoopSetup {
+                plant: &plant_nl,
+                premise: &fit.vehicle,
+                rules: &ts.rules,
+                c: &ts.c,
+                df: &ts.df,
+                runtime,
+                scenario: &scenario,
+                with_faults: true,
+            };
+            let t0 = Instant::now();
+            let trace = simulate(setup, integrator, columns.clone())
+                .map_err(|e| CliError::Failed(e.to_string()))?;
+            times.push(t0.elapsed().as_secs_f64());
+            rhs = trace.stats.rhs_evaluations;
+        }
+        Ok::<_, CliError>((median(times), rhs))
+    };
+    let (simulate_rk4_s, simulate_rk4_rhs) = time_simulation(Integrator::Rk4, 11)?;
+    let (simulate_dp45_s, simulate_dp45_rhs) = time_simulation(
+        Integrator::Dp45 {
+            rtol: 1e-6,
+            atol: 1e-10,
+            sample: 0.05,
+        },
+        51,
     )?;
-    let campaign_s = t0.elapsed().as_secs_f64();
+    let campaign_s = if campaign_runs > 0 {
+        let design = crate::design_cmd::run_design(&case)?;
+        let t0 = Instant::now();
+        crate::campaign::run_campaign(
+            &case,
+            &design.design,
+            &design.fit.vehicle,
+            &design.fit.ts.fitted,
+            campaign_runs,
+            case.campaign.seed,
+            (0, 1),
+        )?;
+        t0.elapsed().as_secs_f64()
+    } else {
+        f64::NAN
+    };
     let r = BenchReport {
         fit_s: median(fits),
         observer_build_s: median(ob),
         observer_solve_s: median(os),
         controller_s: median(ct),
         certificate_s: median(ce),
-        simulate_20s_s: median(sims),
-        simulate_20s_rhs: rhs,
-        campaign_1000_s: campaign_s,
-        campaign_runs_per_s: 1000.0 / campaign_s,
+        simulate_20s_s: simulate_rk4_s,
+        simulate_20s_rhs: simulate_rk4_rhs,
+        simulate_20s_dp45_s: simulate_dp45_s,
+        simulate_20s_dp45_rhs: simulate_dp45_rhs,
+        campaign_runs,
+        campaign_1000_s: campaign_s * 1000.0 / campaign_runs as f64,
+        campaign_runs_per_s: campaign_runs as f64 / campaign_s,
         threads: rayon::current_num_threads(),
     };
     if json {
@@ -135,8 +158,8 @@ pub fn run(json: bool) -> Result<(), CliError> {
         );
     } else {
         println!(
-            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation {:.4} s ({} rhs) | 1000-run campaign {:.2} s ({:.0} runs/s, {} threads)",
-            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads
+            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation RK4 1 kHz {:.4} s ({} rhs), DP45 rtol 1e-6 {:.4} s ({} rhs) | campaign of {} runs: {:.2} s per 1000 runs ({:.0} runs/s, {} threads)",
+            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.simulate_20s_dp45_s, r.simulate_20s_dp45_rhs, r.campaign_runs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads
         );
     }
     Ok(())

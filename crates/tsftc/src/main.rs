@@ -128,6 +128,9 @@ enum Command {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+        /// Runs of the timed campaign (0 skips it).
+        #[arg(long, default_value_t = 1000)]
+        campaign_runs: usize,
     },
     /// Synthesis on raw matrices (MODEL.json as for `analyze`).
     #[command(subcommand)]
@@ -270,7 +273,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
         }
         Command::Synth(cmd) => synth_cmd::run(cmd),
-        Command::Bench { json } => bench::run(json),
+        Command::Bench {
+            json,
+            campaign_runs,
+        } => bench::run(json, campaign_runs),
         Command::Campaign {
             action: Some(CampaignAction::Merge { inputs, out }),
             ..

@@ -91,8 +91,26 @@ impl SingleTrack {
 }
 
 impl PremiseMap for SingleTrack {
-    /// `ξ = |α_f(x, δ)|` with `u[0] = δ`.
+    /// `ξ = |α_f(x, δ)|` with `u[0] = δ`; the front slip of (3) alone (the rear one is not a
+    /// premise, and the runtime evaluates this twice per right-hand side).
+    #[inline]
     fn premise(&self, x: &[f64], u: &[f64]) -> f64 {
-        self.slip_angles(x[0], x[1], u[0]).front.abs()
+        let p = &self.params;
+        (u[0] - x[0] - (p.a_f * x[1] * x[0].cos() / p.speed).atan()).abs()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn premise_is_the_absolute_front_slip_of_eq_3() {
+        let v =
+            SingleTrack::new(&VehicleParams::default(), &TyreParams::default(), 1000.0).unwrap();
+        for &(beta, r, delta) in &[(0.01, 0.05, 0.0), (-0.1, 0.4, 0.04), (0.2, -0.7, -0.03)] {
+            let s = v.slip_angles(beta, r, delta);
+            assert_eq!(v.premise(&[beta, r], &[delta]), s.front.abs());
+        }
     }
 }

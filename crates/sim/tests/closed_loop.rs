@@ -1,0 +1,300 @@
+//! The closed loop's integration against an independent plain loop, and the adaptive
+//! integrator's hand-over to RK4 where noise is on.
+
+use nalgebra::DMatrix;
+use sim::integrate::Stats;
+use sim::run::{simulate, trace_columns, Integrator, LoopSetup, Plant as _, Scenario, TsPlant};
+use sim::runtime::{Law, ObserverController};
+use sim::signal::{End, Piece, Signal};
+use synth::controller::{design_controller, ControllerDesign, ControllerOptions};
+use synth::descriptor::Plant;
+use synth::observer::{design_observer, ObserverDesign, ObserverOptions, ObserverStructure};
+use tsmodel::{Membership, PremiseMap, RuleBase, TsModel};
+
+/// ξ = |x_1 − u|, a stand-in for the vehicle's |α_f|.
+struct Slip;
+impl PremiseMap for Slip {
+    fn premise(&self, x: &[f64], u: &[f64]) -> f64 {
+        (u[0] - x[0]).abs()
+    }
+}
+
+struct Loop {
+    model: TsModel,
+    observer: ObserverDesign,
+    controller: ControllerDesign,
+}
+
+fn design() -> Loop {
+    let a = vec![
+        DMatrix::from_row_slice(2, 2, &[-3.0, -1.0, 1.0, -2.5]),
+        DMatrix::from_row_slice(2, 2, &[-0.6, -1.0, 0.7, -0.5]),
+    ];
+    let b = DMatrix::from_row_slice(2, 1, &[0.3, 3.5]);
+    let c = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
+    let bd = DMatrix::from_row_slice(2, 1, &[0.0, 0.33]);
+    let df = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+    let plant = Plant::new(
+        a.clone(),
+        vec![b.clone(), b.clone()],
+        c.clone(),
+        bd.clone(),
+        df.clone(),
+        None,
+    )
+    .unwrap();
+    let observer = design_observer(
+        &plant,
+        &ObserverOptions {
+            structure: ObserverStructure::Injection,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let controller = design_controller(
+        &a,
+        &[b.clone(), b.clone()],
+        &c,
+        &ControllerOptions {
+            // above the open loop's decay, so the gains are not ~0 and faults reach the plant
+            decay: 1.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let rules = RuleBase::new(vec![
+        Membership::GeneralizedBell {
+            a: 0.05,
+            b: 1.0,
+            c: 0.0,
+        },
+        Membership::GeneralizedBell {
+            a: 0.2,
+            b: 2.0,
+            c: 0.25,
+        },
+    ])
+    .unwrap();
+    let model = TsModel::new(a, vec![b.clone(), b], c, bd, df, rules).unwrap();
+    Loop {
+        model,
+        observer,
+        controller,
+    }
+}
+
+fn piece(from: f64, to: f64, from_end: End, to_end: End, signal: Signal) -> Piece {
+    Piece {
+        from,
+        to,
+        from_end,
+        to_end,
+        signal: Box::new(signal),
+    }
+}
+
+/// Switches at multiples of the step, among them a closed end (0.8) and an open start (1.2),
+/// where the value at the switch differs from the value just after it.
+fn scenario(fault: Signal) -> Scenario {
+    Scenario {
+        duration: 2.0,
+        step: 1e-3,
+        x0: vec![0.02, -0.01],
+        known_input: vec![Signal::Sine {
+            amplitude: 0.04,
+            frequency_hz: 1.0,
+            on: 0.1,
+            off: 1.9,
+            ramp: 0.2,
+        }],
+        disturbance: vec![Signal::Step {
+            at: 0.5,
+            before: 0.0,
+            after: 0.2,
+        }],
+        faults: vec![fault],
+        stuck: Vec::new(),
+    }
+}
+
+fn run(lp: &Loop, scenario: &Scenario, integrator: Integrator) -> (Vec<Vec<f64>>, Stats) {
+    let m = &lp.model;
+    let compiled = scenario.compile(2, 1, 1, 1).unwrap();
+    let runtime = ObserverController::new(
+        &lp.observer,
+        &lp.controller,
+        &m.rules,
+        &m.df,
+        // Without fault compensation the faults reach the plant (with it, the fault estimate
+        // is exact here and the plant would not see them).
+        Law::NoFtc,
+    )
+    .unwrap();
+    let plant = TsPlant {
+        model: m,
+        premise: &Slip,
+    };
+    let setup = LoopSetup {
+        plant: &plant,
+        premise: &Slip,
+        rules: &m.rules,
+        c: &m.c,
+        df: &m.df,
+        runtime,
+        scenario: &compiled,
+        with_faults: true,
+    };
+    let trace = simulate(setup, integrator, trace_columns(&["x1", "x2"], 1, 1, 1, 2)).unwrap();
+    (trace.rows, trace.stats)
+}
+
+/// Plain RK4 at the scenario's step, every stage evaluated, signals from the step's interior
+/// (probe t + h/2): the textbook loop, sharing nothing with `simulate` but the runtime and plant.
+fn plain_rk4(lp: &Loop, scenario: &Scenario) -> Vec<[f64; 5]> {
+    let m = &lp.model;
+    let compiled: Vec<_> = [
+        &scenario.known_input[0],
+        &scenario.disturbance[0],
+        &scenario.faults[0],
+    ]
+    .iter()
+    .map(|s| s.compile().unwrap())
+    .collect();
+    let mut rt = ObserverController::new(
+        &lp.observer,
+        &lp.controller,
+        &m.rules,
+        &m.df,
+        // Without fault compensation the faults reach the plant (with it, the fault estimate
+        // is exact here and the plant would not see them).
+        Law::NoFtc,
+    )
+    .unwrap();
+    let plant = TsPlant {
+        model: m,
+        premise: &Slip,
+    };
+    let mut f = |t: f64, probe: f64, w: &[f64; 5]| -> [f64; 5] {
+        let (delta, d, fault) = (
+            compiled[0].value_probe(t, probe),
+            compiled[1].value_probe(t, probe),
+            compiled[2].value_probe(t, probe),
+        );
+        let y = [w[0], w[1] + fault];
+        let mut out = [0.0; 5];
+        rt.evaluate(&Slip, &w[2..], &y, &[delta], &mut out[2..])
+            .unwrap();
+        let u_tot = [delta + rt.u()[0]];
+        plant.derivative(&w[..2], &u_tot, &[d], &mut out[..2]);
+        out
+    };
+    let h = scenario.step;
+    let steps = (scenario.duration / h).round() as usize;
+    let mut w = [scenario.x0[0], scenario.x0[1], 0.0, 0.0, 0.0];
+    let mut states = vec![w];
+    let axpy = |w: &[f64; 5], a: f64, k: &[f64; 5]| std::array::from_fn(|i| w[i] + a * k[i]);
+    for k in 0..steps {
+        let t = k as f64 * h;
+        let probe = t + 0.5 * h;
+        let k1 = f(t, probe, &w);
+        let k2 = f(t + 0.5 * h, probe, &axpy(&w, 0.5 * h, &k1));
+        let k3 = f(t + 0.5 * h, probe, &axpy(&w, 0.5 * h, &k2));
+        let k4 = f(t + h, probe, &axpy(&w, h, &k3));
+        w = std::array::from_fn(|i| w[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+        states.push(w);
+    }
+    states
+}
+
+#[test]
+fn rk4_with_first_stage_reuse_matches_the_plain_loop() {
+    let lp = design();
+    let fault = Signal::Piecewise {
+        pieces: vec![
+            piece(
+                0.3,
+                0.8,
+                End::Closed,
+                End::Closed,
+                Signal::Constant { value: 0.05 },
+            ),
+            piece(
+                1.2,
+                1.6,
+                End::Open,
+                End::Open,
+                Signal::Ramp {
+                    from: 1.2,
+                    slope: -0.1,
+                },
+            ),
+        ],
+    };
+    let sc = scenario(fault);
+    let (rows, stats) = run(&lp, &sc, Integrator::Rk4);
+    let plain = plain_rk4(&lp, &sc);
+    assert_eq!(rows.len(), plain.len());
+    // Trace columns: t, x1, x2, x1 est, x2 est, f1, f1 est, …; the estimate is z + H y, so compare
+    // the plant states directly.
+    let worst = rows
+        .iter()
+        .zip(&plain)
+        .map(|(r, p)| (r[1] - p[0]).abs().max((r[2] - p[1]).abs()))
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "plant states differ by {worst:e}");
+    // 4 evaluations per step, plus one more at each sample that is a switch time (the value as
+    // written there differs from the next step's)
+    let steps = (sc.duration / sc.step).round() as usize;
+    assert!(
+        stats.rhs_evaluations >= 4 * steps && stats.rhs_evaluations <= 4 * steps + 12,
+        "{} evaluations for {steps} steps",
+        stats.rhs_evaluations
+    );
+}
+
+#[test]
+fn dormand_prince_hands_noise_windows_to_rk4() {
+    let lp = design();
+    let noise = Signal::Piecewise {
+        pieces: vec![piece(
+            0.5,
+            1.0,
+            End::Closed,
+            End::Open,
+            Signal::Noise {
+                std: 0.5,
+                seed: 7,
+                hold: 1e-3,
+            },
+        )],
+    };
+    let sc = scenario(noise);
+    let (fixed, fixed_stats) = run(&lp, &sc, Integrator::Rk4Sampled { sample: 0.05 });
+    let (adaptive, adaptive_stats) = run(
+        &lp,
+        &sc,
+        Integrator::Dp45 {
+            rtol: 1e-9,
+            atol: 1e-12,
+            sample: 0.05,
+        },
+    );
+    assert_eq!(fixed.len(), adaptive.len());
+    let worst = fixed
+        .iter()
+        .zip(&adaptive)
+        .map(|(a, b)| (a[1] - b[1]).abs().max((a[2] - b[2]).abs()))
+        .fold(0.0, f64::max);
+    // Both see the same noise sequence on the same grid inside the window; outside, the two
+    // integrators agree to their accuracy. Stepping over the window adaptively would see the
+    // noise at one probe per segment and miss this by orders of magnitude.
+    assert!(worst < 1e-7, "RK4 and DP45 + RK4 differ by {worst:e}");
+    let window_evaluations = 3 * 500;
+    assert!(
+        adaptive_stats.rhs_evaluations > window_evaluations
+            && adaptive_stats.rhs_evaluations < fixed_stats.rhs_evaluations,
+        "adaptive {} vs fixed {}",
+        adaptive_stats.rhs_evaluations,
+        fixed_stats.rhs_evaluations
+    );
+}
