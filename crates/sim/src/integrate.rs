@@ -35,6 +35,39 @@ pub struct Scratch {
     tmp: Vec<f64>,
     err: Vec<f64>,
     first_ready: bool,
+    dense: DenseStep,
+}
+
+/// The continuous extension of an accepted Dormand–Prince step, fourth order over the whole
+/// step (Hairer, Nørsett & Wanner, Solving ODEs I, §II.6; Shampine 1986):
+/// `w(t0 + θh) = r1 + θ (r2 + (1 − θ) (r3 + θ (r4 + (1 − θ) r5)))`. It costs no right-hand side,
+/// so samples need not cut the steps.
+pub struct DenseStep {
+    t0: f64,
+    h: f64,
+    r: [Vec<f64>; 5],
+}
+
+impl DenseStep {
+    /// Start of the step.
+    pub fn t0(&self) -> f64 {
+        self.t0
+    }
+
+    /// End of the step.
+    pub fn t1(&self) -> f64 {
+        self.t0 + self.h
+    }
+
+    /// The interpolated state at `t` in `[t0, t1]`.
+    pub fn at(&self, t: f64, out: &mut [f64]) {
+        let th = (t - self.t0) / self.h;
+        let th1 = 1.0 - th;
+        let [r1, r2, r3, r4, r5] = &self.r;
+        for i in 0..out.len() {
+            out[i] = r1[i] + th * (r2[i] + th1 * (r3[i] + th * (r4[i] + th1 * r5[i])));
+        }
+    }
 }
 
 impl Scratch {
@@ -45,13 +78,16 @@ impl Scratch {
             tmp: vec![0.0; n],
             err: vec![0.0; n],
             first_ready: false,
+            dense: DenseStep {
+                t0: 0.0,
+                h: 1.0,
+                r: std::array::from_fn(|_| vec![0.0; n]),
+            },
         }
     }
 
-    /// Whether [`Scratch::first`] holds `F(t, w)` at the current point. When it does, that was
-    /// also the last right-hand side evaluated, so the system's internal outputs (the
-    /// controller's u, the estimates) belong to `(t, w)`. After [`dp45_segment`] it does; after
-    /// [`rk4_segment`] it does not.
+    /// Whether [`Scratch::first`] holds `F(t, w)` at the current point. After
+    /// [`dp45_segment`] it does; after [`rk4_segment`] it does not.
     pub fn first_ready(&self) -> bool {
         self.first_ready
     }
@@ -181,13 +217,26 @@ const E: [f64; 7] = [
     -1.0 / 40.0,
 ];
 
+// Dense-output weights of Dormand–Prince (Shampine 1986), for k1, k3 … k7 (k2's is 0).
+const D: [f64; 7] = [
+    -12715105075.0 / 11282082432.0,
+    0.0,
+    87487479700.0 / 32700410799.0,
+    -10690763975.0 / 1880347072.0,
+    701980252875.0 / 199316789632.0,
+    -1453857185.0 / 822651844.0,
+    69997945.0 / 29380423.0,
+];
+
 /// Adaptive Dormand–Prince 5(4) from `t0` to `t1` (one smooth segment) with relative and
-/// absolute tolerances; `h` carries the step-size guess in and out. First same as last: the
-/// seventh stage of an accepted step is the first of the next, and at return the last
-/// right-hand side evaluated is `F(t1, w)`, kept in [`Scratch::first`].
+/// absolute tolerances; `h` carries the step-size guess in and out (a step shortened to land
+/// on `t1` does not shrink it). First same as last: the seventh stage of an accepted step is
+/// the first of the next, and at return [`Scratch::first`] holds `F(t1, w)`. After every
+/// accepted step `on_step` gets the system and the step's [`DenseStep`] (for samples inside
+/// it); if it evaluates the system, the stored first stage stays valid.
 #[allow(clippy::too_many_arguments)]
-pub fn dp45_segment(
-    sys: &mut impl System,
+pub fn dp45_segment<S: System>(
+    sys: &mut S,
     t0: f64,
     t1: f64,
     rtol: f64,
@@ -196,12 +245,14 @@ pub fn dp45_segment(
     w: &mut [f64],
     sc: &mut Scratch,
     stats: &mut Stats,
+    on_step: &mut impl FnMut(&mut S, &DenseStep) -> Result<(), SimError>,
 ) -> Result<(), SimError> {
     let n = w.len();
     let probe = 0.5 * (t0 + t1);
     let mut t = t0;
     let h_min = 1e-12 * (1.0 + t1.abs());
     while t < t1 - 1e-14 * (1.0 + t1.abs()) {
+        let clipped = t1 - t < *h;
         let step = h.min(t1 - t);
         if !sc.first_ready {
             sys.rhs(t, probe, w, &mut sc.k[0])?;
@@ -235,6 +286,26 @@ pub fn dp45_segment(
             )));
         }
         if err <= 1.0 {
+            let d = &mut sc.dense;
+            d.t0 = t;
+            d.h = step;
+            let [r1, r2, r3, r4, r5] = &mut d.r;
+            let k = &sc.k;
+            for i in 0..n {
+                let dy = sc.tmp[i] - w[i];
+                let bspl = step * k[0][i] - dy;
+                r1[i] = w[i];
+                r2[i] = dy;
+                r3[i] = bspl;
+                r4[i] = dy - step * k[6][i] - bspl;
+                r5[i] = step
+                    * (D[0] * k[0][i]
+                        + D[2] * k[2][i]
+                        + D[3] * k[3][i]
+                        + D[4] * k[4][i]
+                        + D[5] * k[5][i]
+                        + D[6] * k[6][i]);
+            }
             t += step;
             w.copy_from_slice(&sc.tmp);
             sc.k.swap(0, 6);
@@ -244,7 +315,12 @@ pub fn dp45_segment(
             } else {
                 (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
             };
-            *h = step * factor;
+            *h = if clipped {
+                h.max(step * factor)
+            } else {
+                step * factor
+            };
+            on_step(sys, &sc.dense)?;
         } else {
             stats.rejected += 1;
             *h = step * (0.9 * err.powf(-0.25)).clamp(0.1, 0.9);
@@ -296,6 +372,64 @@ mod tests {
         assert!((ratio - 16.0).abs() < 0.8, "error ratio {ratio}");
     }
 
+    /// Error of the dense output at mid-step after one step of size h.
+    fn dense_error(h: f64) -> f64 {
+        let mut w = [1.0, 0.0];
+        let mut sc = Scratch::new(2);
+        let mut st = Stats::default();
+        let mut hh = h;
+        let mut mid = [0.0; 2];
+        dp45_segment(
+            &mut Linear,
+            0.0,
+            h,
+            1e3,
+            1e3,
+            &mut hh,
+            &mut w,
+            &mut sc,
+            &mut st,
+            &mut |_, step| {
+                step.at(0.5 * h, &mut mid);
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!(st.steps, 1);
+        let x = exact(0.5 * h);
+        (mid[0] - x[0]).abs().max((mid[1] - x[1]).abs())
+    }
+
+    #[test]
+    fn dense_output_is_fourth_order_and_exact_at_the_ends() {
+        // a 4th-order interpolant has local error O(h^5): ratio 32 when h halves
+        let ratio = dense_error(0.2) / dense_error(0.1);
+        assert!((ratio - 32.0).abs() < 4.0, "dense error ratio {ratio}");
+        let mut w = [1.0, 0.0];
+        let mut sc = Scratch::new(2);
+        let (mut st, mut hh) = (Stats::default(), 0.1);
+        let mut ends = [[0.0; 2]; 2];
+        dp45_segment(
+            &mut Linear,
+            0.0,
+            0.1,
+            1e3,
+            1e3,
+            &mut hh,
+            &mut w,
+            &mut sc,
+            &mut st,
+            &mut |_, step| {
+                step.at(step.t0(), &mut ends[0]);
+                step.at(step.t1(), &mut ends[1]);
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!(ends[0], [1.0, 0.0]);
+        assert!((ends[1][0] - w[0]).abs() < 1e-16 && (ends[1][1] - w[1]).abs() < 1e-16);
+    }
+
     #[test]
     fn dp45_meets_its_tolerance() {
         let mut w = [1.0, 0.0];
@@ -312,6 +446,7 @@ mod tests {
             &mut w,
             &mut sc,
             &mut st,
+            &mut |_, _| Ok(()),
         )
         .unwrap();
         let x = exact(2.0);

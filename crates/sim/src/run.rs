@@ -481,33 +481,39 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         }
     };
     let samples = (duration / period).round() as usize;
+    let sample_time = |k: usize| (k as f64 * period).min(duration);
     let mut rows = Vec::with_capacity(samples + 1);
     // A signal may switch at t = 0 itself, so the first derivative is not re-used.
     sc.evaluate_first(&mut sys, 0.0, 0.0, &w, false, &mut stats)?;
     rows.push(sample(&mut sys, 0.0, &w));
+    let non_finite =
+        |t: f64| SimError::Integration(format!("the state became non-finite by t = {t:.3} s"));
+    let (mut interpolated, mut derivative) = (vec![0.0; n + ne], vec![0.0; n + ne]);
     let mut h_guess = 1e-3;
     let mut t = 0.0;
+    let mut next = 1; // the next sample to write
     let mut switch_idx = 0;
-    for k in 1..=samples {
-        let t_sample = (k as f64 * period).min(duration);
-        // segment [t, t_sample] split at switch times
-        while t < t_sample - 1e-12 {
-            while switch_idx < scenario.switches.len() && scenario.switches[switch_idx] <= t + 1e-12
-            {
-                switch_idx += 1;
-            }
-            sys.capture_stuck(t, &w);
-            let seg_end = match scenario.switches.get(switch_idx) {
-                Some(&sw) if sw < t_sample - 1e-12 => sw,
-                _ => t_sample,
-            };
-            let rough = scenario.is_rough(t, seg_end);
-            if rough || scenario.is_switch(t) {
-                // the stored F(t, w) was evaluated from the other side of t
-                sc.invalidate_first();
-            }
-            match integrator {
-                Integrator::Dp45 { rtol, atol, .. } if !rough => dp45_segment(
+    // One smooth segment per pass, from t to the next switch time (or the end).
+    while next <= samples {
+        while switch_idx < scenario.switches.len() && scenario.switches[switch_idx] <= t + 1e-12 {
+            switch_idx += 1;
+        }
+        sys.capture_stuck(t, &w);
+        let seg_end = scenario
+            .switches
+            .get(switch_idx)
+            .map_or(duration, |&sw| sw.min(duration));
+        let rough = scenario.is_rough(t, seg_end);
+        if rough || scenario.is_switch(t) {
+            // the stored F(t, w) was evaluated from the other side of t
+            sc.invalidate_first();
+        }
+        match integrator {
+            Integrator::Dp45 { rtol, atol, .. } if !rough => {
+                // Samples inside the segment come from the dense output; one at its end is
+                // taken below, from the exact state.
+                let mut extra_rhs = 0;
+                dp45_segment(
                     &mut sys,
                     t,
                     seg_end,
@@ -517,33 +523,69 @@ pub fn simulate<P: Plant, M: PremiseMap>(
                     &mut w,
                     &mut sc,
                     &mut stats,
-                )?,
-                _ => rk4_segment(
-                    &mut sys,
-                    t,
-                    seg_end,
-                    scenario.spec.step,
-                    &mut w,
-                    &mut sc,
-                    &mut stats,
-                )?,
+                    &mut |sys, step| {
+                        while next <= samples
+                            && sample_time(next) <= step.t1()
+                            && sample_time(next) < seg_end - 1e-12
+                        {
+                            let ts = sample_time(next);
+                            step.at(ts, &mut interpolated);
+                            if interpolated.iter().any(|v| !v.is_finite()) {
+                                return Err(non_finite(ts));
+                            }
+                            sys.rhs(ts, ts, &interpolated, &mut derivative)?;
+                            extra_rhs += 1;
+                            rows.push(sample(sys, ts, &interpolated));
+                            next += 1;
+                        }
+                        Ok(())
+                    },
+                )?;
+                stats.rhs_evaluations += extra_rhs;
             }
-            t = seg_end;
+            _ => {
+                // Fixed steps stop at every sample time inside the segment.
+                while t < seg_end - 1e-12 {
+                    let stop = if next <= samples {
+                        sample_time(next).min(seg_end)
+                    } else {
+                        seg_end
+                    };
+                    rk4_segment(
+                        &mut sys,
+                        t,
+                        stop,
+                        scenario.spec.step,
+                        &mut w,
+                        &mut sc,
+                        &mut stats,
+                    )?;
+                    t = stop;
+                    if next <= samples && stop < seg_end - 1e-12 {
+                        if w.iter().any(|v| !v.is_finite()) {
+                            return Err(non_finite(t));
+                        }
+                        // not a switch time, so the next step re-uses this evaluation
+                        sc.evaluate_first(&mut sys, t, t, &w, true, &mut stats)?;
+                        rows.push(sample(&mut sys, t, &w));
+                        next += 1;
+                    }
+                }
+            }
         }
-        t = t_sample;
+        t = seg_end;
         if w.iter().any(|v| !v.is_finite()) {
-            return Err(SimError::Integration(format!(
-                "the state became non-finite by t = {t:.3} s"
-            )));
+            return Err(non_finite(t));
         }
-        // The sample takes the values at t as written (probe t). Away from switch times that is
-        // what the last stage already evaluated (DP45, first same as last); otherwise evaluate,
-        // and the next step re-uses it unless t is a switch or noise is on.
-        if !sc.first_ready() || scenario.is_switch(t) {
-            let reusable = !scenario.is_switch(t);
-            sc.evaluate_first(&mut sys, t, t, &w, reusable, &mut stats)?;
+        if next <= samples && (sample_time(next) - t).abs() < 1e-12 {
+            // The value as written at t (probe t); re-used by the next step unless t is a switch.
+            sc.evaluate_first(&mut sys, t, t, &w, !scenario.is_switch(t), &mut stats)?;
+            rows.push(sample(&mut sys, t, &w));
+            next += 1;
         }
-        rows.push(sample(&mut sys, t, &w));
+        if t >= duration - 1e-12 {
+            break;
+        }
     }
     Ok(Trace {
         columns,

@@ -371,7 +371,6 @@ struct Sampled {
     vehicle: VehicleParams,
     tyre: TyreParams,
     scenario: Scenario,
-    use_rk4: bool,
 }
 
 fn sample_run(case: &Case, c: &CampaignSection, seed: u64, s: usize) -> Sampled {
@@ -465,7 +464,6 @@ fn sample_run(case: &Case, c: &CampaignSection, seed: u64, s: usize) -> Sampled 
         vehicle,
         tyre,
         scenario,
-        use_rk4: fault == FaultKind::Noise || c.integrator == "rk4",
     }
 }
 
@@ -537,12 +535,10 @@ pub fn run_one(
         .scenario
         .compile(ts.n(), ts.m(), ts.nd(), s)
         .map_err(|e| CliError::Input(format!("campaign run {i}: {e}")))?;
-    // "rk4" reproduces `simulate` exactly (dense samples); noise faults need fixed steps but not
-    // dense samples; everything else runs adaptively.
+    // "rk4" reproduces `simulate` exactly (dense samples); otherwise adaptive, and the
+    // integrator itself hands noise windows to fixed-step RK4.
     let integrator = if c.integrator == "rk4" {
         Integrator::Rk4
-    } else if sampled.use_rk4 {
-        Integrator::Rk4Sampled { sample: c.sample }
     } else {
         Integrator::Dp45 {
             rtol: 1e-6,
