@@ -131,6 +131,7 @@ pub fn run(json: bool, campaign_runs: usize) -> Result<(), CliError> {
             campaign_runs,
             case.campaign.seed,
             (0, 1),
+            false,
         )?;
         t0.elapsed().as_secs_f64()
     } else {

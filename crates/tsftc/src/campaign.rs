@@ -622,6 +622,8 @@ pub struct ShardFile {
 }
 
 /// Runs the shard's runs in parallel; records come back in index order whatever the threads.
+/// With `progress`, a bar on a terminal shows runs done, the rate and the ETA.
+#[allow(clippy::too_many_arguments)]
 pub fn run_campaign(
     case: &Case,
     design: &DesignFile,
@@ -630,13 +632,20 @@ pub fn run_campaign(
     runs: usize,
     seed: u64,
     shard: (usize, usize),
+    progress: bool,
 ) -> Result<ShardFile, CliError> {
     let (k, m) = shard;
     let indices: Vec<usize> = (0..runs).filter(|i| i % m == k).collect();
+    let bar = progress_bar(indices.len(), progress);
     let records: Result<Vec<RunRecord>, CliError> = indices
         .par_iter()
-        .map(|&i| run_one(case, design, nominal, ts, i, seed).map(|(r, _)| r))
+        .map(|&i| {
+            let record = run_one(case, design, nominal, ts, i, seed).map(|(r, _)| r);
+            bar.inc(1);
+            record
+        })
         .collect();
+    bar.finish_and_clear();
     Ok(ShardFile {
         case: case.name.clone(),
         seed,
@@ -644,6 +653,26 @@ pub fn run_campaign(
         shard: [k, m],
         records: records?,
     })
+}
+
+/// A bar with rate and ETA on stderr; drawn only when `show` and stderr is a terminal, so logs
+/// and pipes stay clean.
+fn progress_bar(len: usize, show: bool) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "campaign [{bar:40}] {pos}/{len} runs, {rate}, ETA {eta}",
+    ) {
+        bar.set_style(style.progress_chars("=> ").with_key(
+            "rate",
+            |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                let _ = write!(w, "{:.0} runs/s", state.per_sec());
+            },
+        ));
+    }
+    bar
 }
 
 /// Merges shards into one campaign; every index must appear exactly once.

@@ -353,6 +353,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
                     runs,
                     seed,
                     shard_km,
+                    true,
                 )
             })?;
             let seconds = started.elapsed().as_secs_f64();

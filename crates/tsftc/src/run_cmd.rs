@@ -192,6 +192,7 @@ pub fn pipeline(case: &Case) -> Result<Pipeline, CliError> {
                 c.runs,
                 c.seed,
                 (0, 1),
+                true,
             )?;
             let seconds = t0.elapsed().as_secs_f64();
             let pass = result.records.iter().filter(|r| r.ftc.pass).count();

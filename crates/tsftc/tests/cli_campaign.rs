@@ -20,7 +20,7 @@ fn ok(o: std::process::Output) -> std::process::Output {
 fn results_do_not_depend_on_threads_or_shards() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(tsftc(
+    let single = ok(tsftc(
         &[
             "campaign",
             "--runs",
@@ -34,6 +34,12 @@ fn results_do_not_depend_on_threads_or_shards() {
         ],
         d,
     ));
+    // stderr is a pipe here: the progress bar stays out of logs
+    let log = String::from_utf8_lossy(&single.stderr);
+    assert!(
+        !log.contains("runs/s, ETA"),
+        "progress bar in a pipe: {log}"
+    );
     ok(tsftc(
         &[
             "campaign",
