@@ -273,13 +273,15 @@ pub fn dp45_segment<S: System>(
         }
         stats.rhs_evaluations += 6;
         // error estimate; stage 7 input (tmp) is the 5th-order solution
-        let mut err = 0.0f64;
+        // Hairer's scaled RMS norm of the embedded error estimate (as in dopri5)
+        let mut err2 = 0.0f64;
         for i in 0..n {
             let e: f64 = (0..7).map(|s| E[s] * sc.k[s][i]).sum::<f64>() * step;
             sc.err[i] = e;
             let scale = atol + rtol * w[i].abs().max(sc.tmp[i].abs());
-            err = err.max((e / scale).abs());
+            err2 += (e / scale).powi(2);
         }
+        let err = (err2 / n as f64).sqrt();
         if !err.is_finite() {
             return Err(SimError::Integration(format!(
                 "non-finite state near t = {t:.6}"

@@ -24,36 +24,42 @@ pub enum Law {
     OpenLoop,
 }
 
-/// Row-major dense block used by the runtime.
+/// Column-major dense block used by the runtime: `out += w A x` runs as one axpy per column,
+/// which vectorises over the rows (the blocks here are a few rows by a few columns).
 #[derive(Clone, Debug)]
 struct Dense {
     rows: usize,
-    cols: usize,
     v: Vec<f64>,
 }
 
 impl Dense {
     fn from(m: &nalgebra::DMatrix<f64>) -> Self {
-        let (rows, cols) = m.shape();
+        // nalgebra stores column-major too
         Self {
-            rows,
-            cols,
-            v: (0..rows * cols).map(|k| m[(k / cols, k % cols)]).collect(),
+            rows: m.nrows(),
+            v: m.as_slice().to_vec(),
         }
     }
 
     /// `out += w · self · x`.
     #[inline(always)]
     fn mul_add(&self, w: f64, x: &[f64], out: &mut [f64]) {
-        debug_assert!(out.len() >= self.rows && x.len() >= self.cols);
-        for (o, row) in out.iter_mut().zip(self.v.chunks_exact(self.cols)) {
-            let mut acc = 0.0;
-            for (a, b) in row.iter().zip(x) {
-                acc += a * b;
+        let out = &mut out[..self.rows];
+        for (col, &xc) in self.v.chunks_exact(self.rows).zip(x) {
+            let s = w * xc;
+            for (o, a) in out.iter_mut().zip(col) {
+                *o += s * a;
             }
-            *o += w * acc;
         }
     }
+}
+
+/// One observer rule premultiplied by T = E⁻¹: `T M_j`, `T B̄_j`, `T N_j`.
+#[derive(Clone, Debug)]
+struct ObserverRule {
+    m: Dense,
+    b: Dense,
+    n: Dense,
 }
 
 /// The runtime observer/controller.
@@ -62,11 +68,9 @@ pub struct ObserverController {
     rules: RuleBase,
     n: usize,
     s: usize,
-    m: usize,
     p: usize,
-    /// Per rule `[T M_j, T B̄_j, T N_j]`, applied to `[z; u_tot; y]` in one product.
-    g: Vec<Dense>,
-    input: Vec<f64>,
+    /// Per rule `T M_j`, `T B̄_j`, `T N_j`.
+    rules_t: Vec<ObserverRule>,
     h: Dense,
     k: Vec<Dense>,
     df: Dense,
@@ -112,26 +116,14 @@ impl ObserverController {
             rules: rules.clone(),
             n,
             s,
-            m,
             p,
-            g: (0..r)
-                .map(|j| {
-                    let blocks = [
-                        t * &observer.m[j],
-                        t * &observer.b_bar[j],
-                        t * &observer.n[j],
-                    ];
-                    let cols: usize = blocks.iter().map(|b| b.ncols()).sum();
-                    let mut stacked = nalgebra::DMatrix::zeros(ne, cols);
-                    let mut c0 = 0;
-                    for b in &blocks {
-                        stacked.view_mut((0, c0), b.shape()).copy_from(b);
-                        c0 += b.ncols();
-                    }
-                    Dense::from(&stacked)
+            rules_t: (0..r)
+                .map(|j| ObserverRule {
+                    m: Dense::from(&(t * &observer.m[j])),
+                    b: Dense::from(&(t * &observer.b_bar[j])),
+                    n: Dense::from(&(t * &observer.n[j])),
                 })
                 .collect(),
-            input: vec![0.0; ne + m + p],
             h: Dense::from(&observer.h),
             k: controller.k.iter().map(Dense::from).collect(),
             df: Dense::from(df),
@@ -174,26 +166,26 @@ impl ObserverController {
         &self.mu
     }
 
-    fn control(&mut self, y: &[f64]) {
-        self.u.iter_mut().for_each(|v| *v = 0.0);
-        if self.law == Law::OpenLoop {
-            return;
+    /// The law's u from y and the current μ̂, f̂; `u_tot = u_ext + u`.
+    #[inline(always)]
+    fn control(&mut self, y: &[f64], u_ext: &[f64]) {
+        for v in self.u.iter_mut() {
+            *v = 0.0;
         }
-        self.y_c.copy_from_slice(y);
-        if self.law == Law::Ftc {
-            // y_c = y − D_f f̂
-            let (n, s) = (self.n, self.s);
-            for i in 0..self.p {
-                let row = &self.df.v[i * s..(i + 1) * s];
-                self.y_c[i] -= row
-                    .iter()
-                    .zip(&self.xhat[n..])
-                    .map(|(a, b)| a * b)
-                    .sum::<f64>();
+        if self.law != Law::OpenLoop {
+            for (c, &v) in self.y_c.iter_mut().zip(y) {
+                *c = v;
+            }
+            if self.law == Law::Ftc {
+                // y_c = y − D_f f̂
+                self.df.mul_add(-1.0, &self.xhat[self.n..], &mut self.y_c);
+            }
+            for (kk, &mu) in self.k.iter().zip(&self.mu) {
+                kk.mul_add(mu, &self.y_c, &mut self.u);
             }
         }
-        for (k, kk) in self.k.iter().enumerate() {
-            kk.mul_add(self.mu[k], &self.y_c, &mut self.u);
+        for ((t, &e), &v) in self.u_tot.iter_mut().zip(u_ext).zip(&self.u) {
+            *t = e + v;
         }
     }
 
@@ -210,32 +202,29 @@ impl ObserverController {
     ) -> Result<(), SimError> {
         debug_assert_eq!(z.len(), self.n + self.s);
         debug_assert_eq!(y.len(), self.p);
-        self.xhat.copy_from_slice(z);
+        for (e, &v) in self.xhat.iter_mut().zip(z) {
+            *e = v;
+        }
         self.h.mul_add(1.0, y, &mut self.xhat);
         // First premise with the known input alone, then with the known input plus that u.
-        let xi = premise.premise(&self.xhat[..self.n], u_ext);
+        let part = premise.state_part(&self.xhat[..self.n]);
+        let xi = premise.premise_with(part, &self.xhat[..self.n], u_ext);
         self.rules
             .weights_into(xi, &mut self.mu)
             .map_err(|e| SimError::Runtime(e.to_string()))?;
-        self.control(y);
-        for i in 0..self.m {
-            self.u_tot[i] = u_ext[i] + self.u[i];
-        }
-        let xi = premise.premise(&self.xhat[..self.n], &self.u_tot);
+        self.control(y, u_ext);
+        let xi = premise.premise_with(part, &self.xhat[..self.n], &self.u_tot);
         self.rules
             .weights_into(xi, &mut self.mu)
             .map_err(|e| SimError::Runtime(e.to_string()))?;
-        self.control(y);
-        for i in 0..self.m {
-            self.u_tot[i] = u_ext[i] + self.u[i];
+        self.control(y, u_ext);
+        for v in zdot.iter_mut() {
+            *v = 0.0;
         }
-        let ne = self.n + self.s;
-        self.input[..ne].copy_from_slice(z);
-        self.input[ne..ne + self.m].copy_from_slice(&self.u_tot);
-        self.input[ne + self.m..].copy_from_slice(y);
-        zdot.iter_mut().for_each(|v| *v = 0.0);
-        for (g, &w) in self.g.iter().zip(&self.mu) {
-            g.mul_add(w, &self.input, zdot);
+        for (rule, &w) in self.rules_t.iter().zip(&self.mu) {
+            rule.m.mul_add(w, z, zdot);
+            rule.b.mul_add(w, &self.u_tot, zdot);
+            rule.n.mul_add(w, y, zdot);
         }
         Ok(())
     }

@@ -21,4 +21,18 @@ pub use model::TsModel;
 pub trait PremiseMap {
     /// `ξ` for state `x` and total input `u` (both in the model's units).
     fn premise(&self, x: &[f64], u: &[f64]) -> f64;
+
+    /// A scalar the map may precompute from the state alone, so that evaluating ξ at one state
+    /// for several inputs is cheap: the runtime evaluates the premise twice per right-hand side
+    /// at the same x̂ (METHOD.md §4). The vehicle: `−β − atan(a_f r cos β / U)`. Default: none.
+    #[inline]
+    fn state_part(&self, _x: &[f64]) -> f64 {
+        f64::NAN
+    }
+
+    /// `ξ` from [`PremiseMap::state_part`]`(x)` = `part`; equal to [`PremiseMap::premise`].
+    #[inline]
+    fn premise_with(&self, _part: f64, x: &[f64], u: &[f64]) -> f64 {
+        self.premise(x, u)
+    }
 }

@@ -95,8 +95,19 @@ impl PremiseMap for SingleTrack {
     /// premise, and the runtime evaluates this twice per right-hand side).
     #[inline]
     fn premise(&self, x: &[f64], u: &[f64]) -> f64 {
+        self.premise_with(self.state_part(x), x, u)
+    }
+
+    /// `α_f − δ = −β − atan(a_f r cos β / U)`.
+    #[inline]
+    fn state_part(&self, x: &[f64]) -> f64 {
         let p = &self.params;
-        (u[0] - x[0] - (p.a_f * x[1] * x[0].cos() / p.speed).atan()).abs()
+        -x[0] - (p.a_f * x[1] * x[0].cos() / p.speed).atan()
+    }
+
+    #[inline]
+    fn premise_with(&self, part: f64, _x: &[f64], u: &[f64]) -> f64 {
+        (u[0] + part).abs()
     }
 }
 
@@ -110,7 +121,15 @@ mod tests {
             SingleTrack::new(&VehicleParams::default(), &TyreParams::default(), 1000.0).unwrap();
         for &(beta, r, delta) in &[(0.01, 0.05, 0.0), (-0.1, 0.4, 0.04), (0.2, -0.7, -0.03)] {
             let s = v.slip_angles(beta, r, delta);
-            assert_eq!(v.premise(&[beta, r], &[delta]), s.front.abs());
+            // the same operations in another order: equal to rounding
+            let xi = v.premise(&[beta, r], &[delta]);
+            assert!(
+                (xi - s.front.abs()).abs() <= 1e-15,
+                "{xi} vs {}",
+                s.front.abs()
+            );
+            let part = v.state_part(&[beta, r]);
+            assert_eq!(v.premise_with(part, &[beta, r], &[delta]), xi);
         }
     }
 }
