@@ -10,7 +10,7 @@ use crate::SimError;
 use serde::{Deserialize, Serialize};
 use synth::controller::ControllerDesign;
 use synth::observer::ObserverDesign;
-use tsmodel::{PremiseMap, RuleBase};
+use tsmodel::{CompiledRules, PremiseMap, RuleBase};
 
 /// The control law in the loop.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -65,7 +65,7 @@ struct ObserverRule {
 /// The runtime observer/controller.
 #[derive(Clone, Debug)]
 pub struct ObserverController {
-    rules: RuleBase,
+    rules: CompiledRules,
     n: usize,
     s: usize,
     p: usize,
@@ -113,7 +113,7 @@ impl ObserverController {
         let m = controller.k[0].nrows();
         let t = &observer.t;
         Ok(Self {
-            rules: rules.clone(),
+            rules: CompiledRules::new(rules),
             n,
             s,
             p,

@@ -114,9 +114,9 @@ pub fn run(json: bool, campaign_runs: usize) -> Result<(), CliError> {
     let (simulate_rk4_s, simulate_rk4_rhs) = time_simulation(Integrator::Rk4, 11)?;
     let (simulate_dp45_s, simulate_dp45_rhs) = time_simulation(
         Integrator::Dp45 {
-            rtol: 1e-6,
-            atol: 1e-10,
-            sample: 0.05,
+            rtol: case.campaign.rtol,
+            atol: case.campaign.atol,
+            sample: case.campaign.sample,
         },
         51,
     )?;

@@ -156,8 +156,14 @@ pub struct CampaignSection {
     pub fault_duration: Dist,
     /// Pass criteria.
     pub pass: PassCriteria,
-    /// "dp45" (adaptive, rtol 1e-6) or "rk4" (at the scenario step); noise faults always use RK4.
+    /// "dp45" (adaptive; while a noise fault is on, RK4 at the scenario step) or "rk4" (at the
+    /// scenario step, dense samples: reproduces `simulate`).
     pub integrator: String,
+    /// Relative tolerance of dp45.
+    pub rtol: f64,
+    /// Absolute tolerance of dp45: the states are O(0.01–1) rad or rad/s, so 1e-8 sits below
+    /// the relative floor and five orders below the pass limits.
+    pub atol: f64,
     /// Sample period of the metrics (s); maxima are taken over these samples.
     pub sample: f64,
 }
@@ -223,6 +229,8 @@ impl Default for CampaignSection {
             fault_duration: u(2.0, 6.0),
             pass: PassCriteria::default(),
             integrator: "dp45".into(),
+            rtol: 1e-6,
+            atol: 1e-8,
             sample: 0.05,
         }
     }
@@ -256,8 +264,14 @@ impl CampaignSection {
                 self.integrator
             ));
         }
-        if !(self.sample.is_finite() && self.sample > 0.0) {
-            return Err(format!("sample: must be positive, got {}", self.sample));
+        for (name, v) in [
+            ("sample", self.sample),
+            ("rtol", self.rtol),
+            ("atol", self.atol),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name}: must be positive, got {v}"));
+            }
         }
         let p = &self.pass;
         if [p.max_beta, p.max_r, p.max_est_err_r, p.max_dev_r]
@@ -541,8 +555,8 @@ pub fn run_one(
         Integrator::Rk4
     } else {
         Integrator::Dp45 {
-            rtol: 1e-6,
-            atol: 1e-10,
+            rtol: c.rtol,
+            atol: c.atol,
             sample: c.sample,
         }
     };

@@ -26,6 +26,8 @@ pub struct SimulationSection {
     pub integrator: IntegratorChoice,
     /// Relative tolerance of the adaptive integrator.
     pub rtol: f64,
+    /// Absolute tolerance of the adaptive integrator.
+    pub atol: f64,
     /// Sample period of the adaptive integrator's traces (s); absent: the scenario step. A
     /// coarser grid lets dp45 take long steps between switch times.
     pub sample: Option<f64>,
@@ -37,6 +39,7 @@ impl Default for SimulationSection {
             plant: PlantChoice::Nonlinear,
             integrator: IntegratorChoice::Rk4,
             rtol: 1e-9,
+            atol: 1e-12,
             sample: None,
         }
     }
@@ -181,15 +184,16 @@ pub fn run_all(
             let sample = case.simulation.sample.unwrap_or(scenario.step);
             let sample_ok =
                 sample.is_finite() && sample >= scenario.step && sample <= scenario.duration;
-            if !(sample_ok && case.simulation.rtol.is_finite() && case.simulation.rtol > 0.0) {
+            let positive = |v: f64| v.is_finite() && v > 0.0;
+            if !(sample_ok && positive(case.simulation.rtol) && positive(case.simulation.atol)) {
                 return Err(CliError::Input(format!(
-                    "case '{}': [simulation] needs rtol > 0 and step ≤ sample ≤ duration",
+                    "case '{}': [simulation] needs rtol > 0, atol > 0 and step ≤ sample ≤ duration",
                     case.name
                 )));
             }
             Integrator::Dp45 {
                 rtol: case.simulation.rtol,
-                atol: 1e-12,
+                atol: case.simulation.atol,
                 sample,
             }
         }

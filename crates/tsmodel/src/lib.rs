@@ -12,7 +12,7 @@ mod model;
 pub mod rows;
 
 pub use error::TsError;
-pub use membership::{Membership, RuleBase};
+pub use membership::{CompiledRules, Membership, RuleBase};
 pub use model::TsModel;
 
 /// A premise map `ξ = φ(x, u)` of a plant: the scalar the memberships are evaluated at.

@@ -175,6 +175,74 @@ impl RuleBase {
     }
 }
 
+/// A rule base prepared for evaluation in a loop (the runtime evaluates the weights twice per
+/// right-hand side): a generalised bell keeps `1/a` and `2|b|`, so a grade costs one ln, one exp
+/// and one division; the weights are normalised with one division. Same values as
+/// [`RuleBase::weights_into`] to rounding (tested).
+#[derive(Clone, Debug)]
+pub struct CompiledRules {
+    grades: Vec<CompiledGrade>,
+}
+
+#[derive(Clone, Debug)]
+enum CompiledGrade {
+    Bell { c: f64, inv_a: f64, two_b: f64 },
+    Other(Membership),
+}
+
+impl CompiledRules {
+    /// Prepares a (validated) rule base.
+    pub fn new(rules: &RuleBase) -> Self {
+        Self {
+            grades: rules
+                .memberships
+                .iter()
+                .map(|m| match *m {
+                    Membership::GeneralizedBell { a, b, c } => CompiledGrade::Bell {
+                        c,
+                        inv_a: 1.0 / a,
+                        two_b: 2.0 * b.abs(),
+                    },
+                    other => CompiledGrade::Other(other),
+                })
+                .collect(),
+        }
+    }
+
+    /// Number of rules.
+    pub fn rules(&self) -> usize {
+        self.grades.len()
+    }
+
+    /// Normalised weights `μ_i(x)` into `out` (12); an error when no rule fires.
+    #[inline]
+    pub fn weights_into(&self, x: f64, out: &mut [f64]) -> Result<(), TsError> {
+        let mut total = 0.0;
+        for (o, g) in out.iter_mut().zip(&self.grades) {
+            *o = match g {
+                CompiledGrade::Bell { c, inv_a, two_b } => {
+                    let z = ((x - c) * inv_a).abs();
+                    if z == 0.0 {
+                        1.0
+                    } else {
+                        1.0 / (1.0 + (two_b * z.ln()).exp())
+                    }
+                }
+                CompiledGrade::Other(m) => m.grade(x),
+            };
+            total += *o;
+        }
+        if !(total > 0.0 && total.is_finite()) {
+            return Err(TsError::NoRuleFires { premise: x });
+        }
+        let inv = 1.0 / total;
+        for o in out.iter_mut() {
+            *o *= inv;
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -207,6 +275,38 @@ mod tests {
                 );
             }
             assert_eq!(m.grade(1e300), 0.0);
+        }
+    }
+
+    #[test]
+    fn compiled_rules_give_the_rule_base_weights() {
+        let rb = RuleBase::new(vec![
+            Membership::GeneralizedBell {
+                a: 0.0507,
+                b: -0.9748,
+                c: 0.0013,
+            },
+            Membership::GeneralizedBell {
+                a: 0.21,
+                b: 2.3,
+                c: 0.31,
+            },
+            Membership::Triangular {
+                a: 0.0,
+                b: 0.1,
+                c: 0.2,
+            },
+        ])
+        .unwrap();
+        let compiled = CompiledRules::new(&rb);
+        let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
+        for k in 0..=3000 {
+            let x = -0.5 + k as f64 * 0.0005;
+            rb.weights_into(x, &mut a).unwrap();
+            compiled.weights_into(x, &mut b).unwrap();
+            for (p, q) in a.iter().zip(&b) {
+                assert!((p - q).abs() <= 1e-15, "x = {x}: {a:?} vs {b:?}");
+            }
         }
     }
 
