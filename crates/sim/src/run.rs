@@ -257,10 +257,17 @@ struct LoopSystem<'a, P: Plant, M: PremiseMap> {
     d: Vec<f64>,
     u_tot: Vec<f64>,
     row_len: usize,
+    /// (t, probe) of the signal values held in `u_ext`, `d`, `f`.
+    signals_at: Option<(f64, f64)>,
 }
 
 impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
     fn signals(&mut self, t: f64, probe: f64) {
+        // RK4's two midpoint stages share (t, probe): evaluate the signals once
+        if self.signals_at == Some((t, probe)) {
+            return;
+        }
+        self.signals_at = Some((t, probe));
         let sc = self.setup.scenario;
         for (v, s) in self.u_ext.iter_mut().zip(&sc.known) {
             *v = s.value_probe(t, probe);
@@ -352,18 +359,34 @@ impl<P: Plant, M: PremiseMap> System for LoopSystem<'_, P, M> {
     }
 }
 
-/// A sampled run: one row per sample, named columns.
+/// A sampled run: one row per sample, named columns, stored row after row in one buffer (a
+/// 20 s run at 1 kHz is 20 001 rows; one allocation, not one per row).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Trace {
     /// Column names with units.
     pub columns: Vec<String>,
-    /// Rows.
-    pub rows: Vec<Vec<f64>>,
+    /// The samples, row-major: row i is `data[i·w .. (i+1)·w]` with w = `columns.len()`.
+    pub data: Vec<f64>,
     /// Integrator counters.
     pub stats: Stats,
 }
 
 impl Trace {
+    /// The rows, in time order.
+    pub fn rows(&self) -> std::slice::ChunksExact<'_, f64> {
+        self.data.chunks_exact(self.columns.len().max(1))
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.data.len() / self.columns.len().max(1)
+    }
+
+    /// Whether the trace has no sample.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
     /// Index of a column.
     pub fn col(&self, name: &str) -> Option<usize> {
         self.columns.iter().position(|c| c == name)
@@ -372,7 +395,7 @@ impl Trace {
     /// A column as a vector.
     pub fn column(&self, name: &str) -> Vec<f64> {
         self.col(name)
-            .map(|k| self.rows.iter().map(|r| r[k]).collect())
+            .map(|k| self.rows().map(|r| r[k]).collect())
             .unwrap_or_default()
     }
 
@@ -380,7 +403,7 @@ impl Trace {
     pub fn to_csv(&self) -> String {
         let mut s = self.columns.join(",");
         s.push('\n');
-        for r in &self.rows {
+        for r in self.rows() {
             let line: Vec<String> = r.iter().map(|v| format!("{v:.9e}")).collect();
             s += &line.join(",");
             s.push('\n');
@@ -406,12 +429,16 @@ pub fn trace_columns(state_names: &[&str], s: usize, m: usize, nd: usize, r: usi
     c
 }
 
-/// The trace row at `(t, w)`: the caller has just evaluated the right-hand side there, so the
-/// runtime's outputs and the loop's signals belong to this point.
-fn sample<P: Plant, M: PremiseMap>(sys: &mut LoopSystem<'_, P, M>, t: f64, w: &[f64]) -> Vec<f64> {
+/// Appends the trace row at `(t, w)`: the caller has just evaluated the right-hand side there,
+/// so the runtime's outputs and the loop's signals belong to this point.
+fn sample<P: Plant, M: PremiseMap>(
+    sys: &mut LoopSystem<'_, P, M>,
+    t: f64,
+    w: &[f64],
+    row: &mut Vec<f64>,
+) {
     let n = sys.n;
     let rt = &sys.setup.runtime;
-    let mut row = Vec::with_capacity(sys.row_len);
     row.push(t);
     row.extend_from_slice(&w[..n]);
     row.extend_from_slice(&rt.xhat()[..n]);
@@ -438,7 +465,6 @@ fn sample<P: Plant, M: PremiseMap>(sys: &mut LoopSystem<'_, P, M>, t: f64, w: &[
     let xi_est = sys.setup.premise.premise(&rt.xhat()[..n], &sys.u_tot);
     row.push(xi_true);
     row.push(xi_est);
-    row
 }
 
 /// Runs one closed loop over the scenario and returns the sampled trace.
@@ -468,6 +494,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         d: vec![0.0; nd],
         u_tot: vec![0.0; m],
         row_len: columns.len(),
+        signals_at: None,
     };
     let mut w = vec![0.0; n + ne];
     w[..n].copy_from_slice(&scenario.spec.x0);
@@ -482,10 +509,10 @@ pub fn simulate<P: Plant, M: PremiseMap>(
     };
     let samples = (duration / period).round() as usize;
     let sample_time = |k: usize| (k as f64 * period).min(duration);
-    let mut rows = Vec::with_capacity(samples + 1);
+    let mut rows = Vec::with_capacity((samples + 1) * sys.row_len);
     // A signal may switch at t = 0 itself, so the first derivative is not re-used.
     sc.evaluate_first(&mut sys, 0.0, 0.0, &w, false, &mut stats)?;
-    rows.push(sample(&mut sys, 0.0, &w));
+    sample(&mut sys, 0.0, &w, &mut rows);
     let non_finite =
         |t: f64| SimError::Integration(format!("the state became non-finite by t = {t:.3} s"));
     let (mut interpolated, mut derivative) = (vec![0.0; n + ne], vec![0.0; n + ne]);
@@ -535,7 +562,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
                             }
                             sys.rhs(ts, ts, &interpolated, &mut derivative)?;
                             extra_rhs += 1;
-                            rows.push(sample(sys, ts, &interpolated));
+                            sample(sys, ts, &interpolated, &mut rows);
                             next += 1;
                         }
                         Ok(())
@@ -567,7 +594,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
                         }
                         // not a switch time, so the next step re-uses this evaluation
                         sc.evaluate_first(&mut sys, t, t, &w, true, &mut stats)?;
-                        rows.push(sample(&mut sys, t, &w));
+                        sample(&mut sys, t, &w, &mut rows);
                         next += 1;
                     }
                 }
@@ -580,7 +607,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         if next <= samples && (sample_time(next) - t).abs() < 1e-12 {
             // The value as written at t (probe t); re-used by the next step unless t is a switch.
             sc.evaluate_first(&mut sys, t, t, &w, !scenario.is_switch(t), &mut stats)?;
-            rows.push(sample(&mut sys, t, &w));
+            sample(&mut sys, t, &w, &mut rows);
             next += 1;
         }
         if t >= duration - 1e-12 {
@@ -589,7 +616,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
     }
     Ok(Trace {
         columns,
-        rows,
+        data: rows,
         stats,
     })
 }

@@ -145,7 +145,7 @@ fn run(lp: &Loop, scenario: &Scenario, integrator: Integrator) -> (Vec<Vec<f64>>
         with_faults: true,
     };
     let trace = simulate(setup, integrator, trace_columns(&["x1", "x2"], 1, 1, 1, 2)).unwrap();
-    (trace.rows, trace.stats)
+    (trace.rows().map(<[f64]>::to_vec).collect(), trace.stats)
 }
 
 /// Plain RK4 at the scenario's step, every stage evaluated, signals from the step's interior
