@@ -592,8 +592,9 @@ pub fn simulate<P: Plant, M: PremiseMap>(
                         if w.iter().any(|v| !v.is_finite()) {
                             return Err(non_finite(t));
                         }
-                        // not a switch time, so the next step re-uses this evaluation
-                        sc.evaluate_first(&mut sys, t, t, &w, true, &mut stats)?;
+                        // not a switch time, so the next step re-uses this evaluation, unless
+                        // noise is on (held noise jumps between the two probes)
+                        sc.evaluate_first(&mut sys, t, t, &w, !rough, &mut stats)?;
                         sample(&mut sys, t, &w, &mut rows);
                         next += 1;
                     }

@@ -44,12 +44,37 @@ impl Dense {
     /// `out += w · self · x`.
     #[inline(always)]
     fn mul_add(&self, w: f64, x: &[f64], out: &mut [f64]) {
-        let out = &mut out[..self.rows];
-        for (col, &xc) in self.v.chunks_exact(self.rows).zip(x) {
-            let s = w * xc;
-            for (o, a) in out.iter_mut().zip(col) {
-                *o += s * a;
+        // Blocks of up to six rows accumulate in registers with the row count known at compile
+        // time; the vehicle's are 1, 2 and 4 rows.
+        match self.rows {
+            1 => self.mul_add_rows::<1>(w, x, out),
+            2 => self.mul_add_rows::<2>(w, x, out),
+            3 => self.mul_add_rows::<3>(w, x, out),
+            4 => self.mul_add_rows::<4>(w, x, out),
+            5 => self.mul_add_rows::<5>(w, x, out),
+            6 => self.mul_add_rows::<6>(w, x, out),
+            _ => {
+                let out = &mut out[..self.rows];
+                for (col, &xc) in self.v.chunks_exact(self.rows).zip(x) {
+                    let s = w * xc;
+                    for (o, a) in out.iter_mut().zip(col) {
+                        *o += s * a;
+                    }
+                }
             }
+        }
+    }
+
+    #[inline(always)]
+    fn mul_add_rows<const R: usize>(&self, w: f64, x: &[f64], out: &mut [f64]) {
+        let mut acc = [0.0; R];
+        for (col, &xc) in self.v.chunks_exact(R).zip(x) {
+            for (a, c) in acc.iter_mut().zip(col) {
+                *a += c * xc;
+            }
+        }
+        for (o, a) in out[..R].iter_mut().zip(acc) {
+            *o += w * a;
         }
     }
 }

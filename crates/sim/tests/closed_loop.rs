@@ -253,6 +253,36 @@ fn rk4_with_first_stage_reuse_matches_the_plain_loop() {
 }
 
 #[test]
+fn rk4_with_noise_matches_the_plain_loop() {
+    // Inside a noise window no stage is re-used: held noise may take other values at the
+    // sample instant and at the next step's midpoint: with a 1.2345 ms hold on 1 ms steps, about
+    // half of the hold boundaries fall between the two (and none on a midpoint).
+    let lp = design();
+    let noise = Signal::Piecewise {
+        pieces: vec![piece(
+            0.5,
+            1.0,
+            End::Closed,
+            End::Open,
+            Signal::Noise {
+                std: 0.5,
+                seed: 3,
+                hold: 1.2345e-3,
+            },
+        )],
+    };
+    let sc = scenario(noise);
+    let (rows, _) = run(&lp, &sc, Integrator::Rk4);
+    let plain = plain_rk4(&lp, &sc);
+    let worst = rows
+        .iter()
+        .zip(&plain)
+        .map(|(r, p)| (r[1] - p[0]).abs().max((r[2] - p[1]).abs()))
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "plant states differ by {worst:e}");
+}
+
+#[test]
 fn dormand_prince_hands_noise_windows_to_rk4() {
     let lp = design();
     let noise = Signal::Piecewise {
