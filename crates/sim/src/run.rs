@@ -285,12 +285,15 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
     }
 
     fn output(&mut self, x: &[f64], probe: f64) {
-        let (c, df) = (self.setup.c, self.setup.df);
-        for i in 0..self.y.len() {
-            self.y[i] = (0..self.n).map(|k| c[(i, k)] * x[k]).sum::<f64>()
-                + (0..self.f.len())
-                    .map(|k| df[(i, k)] * self.f[k])
-                    .sum::<f64>();
+        // y = C x + D_f f, column by column (nalgebra stores column-major)
+        let p = self.y.len();
+        self.y.iter_mut().for_each(|v| *v = 0.0);
+        let columns = (self.setup.c.as_slice().chunks_exact(p).zip(&x[..self.n]))
+            .chain(self.setup.df.as_slice().chunks_exact(p).zip(&self.f));
+        for (col, &v) in columns {
+            for (yi, ci) in self.y.iter_mut().zip(col) {
+                *yi += ci * v;
+            }
         }
         if self.setup.with_faults {
             for (st, held) in self.setup.scenario.spec.stuck.iter().zip(&self.held) {

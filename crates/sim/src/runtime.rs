@@ -68,13 +68,19 @@ impl Dense {
     #[inline(always)]
     fn mul_add_rows<const R: usize>(&self, w: f64, x: &[f64], out: &mut [f64]) {
         let mut acc = [0.0; R];
+        self.accumulate(x, &mut acc);
+        for (o, a) in out[..R].iter_mut().zip(acc) {
+            *o += w * a;
+        }
+    }
+
+    /// `acc += self · x` for a block of exactly R rows.
+    #[inline(always)]
+    fn accumulate<const R: usize>(&self, x: &[f64], acc: &mut [f64; R]) {
         for (col, &xc) in self.v.chunks_exact(R).zip(x) {
             for (a, c) in acc.iter_mut().zip(col) {
                 *a += c * xc;
             }
-        }
-        for (o, a) in out[..R].iter_mut().zip(acc) {
-            *o += w * a;
         }
     }
 }
@@ -214,6 +220,20 @@ impl ObserverController {
         }
     }
 
+    /// `ż = Σ_j μ̂_j (T M_j z + T B̄_j u_tot + T N_j y)` with the R = n + s rows in registers.
+    #[inline(always)]
+    fn observer_rules<const R: usize>(&self, z: &[f64], y: &[f64], zdot: &mut [f64]) {
+        for (rule, &w) in self.rules_t.iter().zip(&self.mu) {
+            let mut acc = [0.0; R];
+            rule.m.accumulate(z, &mut acc);
+            rule.b.accumulate(&self.u_tot, &mut acc);
+            rule.n.accumulate(y, &mut acc);
+            for (o, a) in zdot[..R].iter_mut().zip(acc) {
+                *o += w * a;
+            }
+        }
+    }
+
     /// One evaluation: from observer state `z`, measurement `y` and known input `u_ext`, computes
     /// u, x̂, f̂, μ̂ (read them with the accessors) and writes `ż` into `zdot`. No allocation.
     #[inline]
@@ -246,10 +266,19 @@ impl ObserverController {
         for v in zdot.iter_mut() {
             *v = 0.0;
         }
-        for (rule, &w) in self.rules_t.iter().zip(&self.mu) {
-            rule.m.mul_add(w, z, zdot);
-            rule.b.mul_add(w, &self.u_tot, zdot);
-            rule.n.mul_add(w, y, zdot);
+        match self.n + self.s {
+            2 => self.observer_rules::<2>(z, y, zdot),
+            3 => self.observer_rules::<3>(z, y, zdot),
+            4 => self.observer_rules::<4>(z, y, zdot),
+            5 => self.observer_rules::<5>(z, y, zdot),
+            6 => self.observer_rules::<6>(z, y, zdot),
+            _ => {
+                for (rule, &w) in self.rules_t.iter().zip(&self.mu) {
+                    rule.m.mul_add(w, z, zdot);
+                    rule.b.mul_add(w, &self.u_tot, zdot);
+                    rule.n.mul_add(w, y, zdot);
+                }
+            }
         }
         Ok(())
     }

@@ -24,10 +24,38 @@ struct BenchReport {
     simulate_20s_rhs: usize,
     simulate_20s_dp45_s: f64,
     simulate_20s_dp45_rhs: usize,
+    rhs_floor_80000_s: f64,
     campaign_runs: usize,
     campaign_1000_s: f64,
     campaign_runs_per_s: f64,
     threads: usize,
+}
+
+/// The part of 80 000 closed-loop right-hand sides no implementation avoids: the vehicle's
+/// derivative (slip angles, magic-formula tyres) and the premise with two weight evaluations,
+/// chained as in the loop, without observer, controller, signals or integrator.
+fn transcendental_floor(vehicle: &vehicle::SingleTrack, ts: &tsmodel::TsModel) -> f64 {
+    use tsmodel::PremiseMap;
+    let rules = tsmodel::CompiledRules::new(&ts.rules);
+    let mut mu = vec![0.0; rules.rules()];
+    let (mut x, h) = ([0.01, 0.05], 2.5e-4);
+    let t0 = Instant::now();
+    for k in 0..80_000 {
+        let steer = 0.04 * (1.5 * k as f64 * h).sin();
+        let part = vehicle.state_part(&x);
+        let mut u = 0.0;
+        for _ in 0..2 {
+            let xi = vehicle.premise_with(part, &x, &[steer + u]);
+            if rules.weights_into(xi, &mut mu).is_err() {
+                mu.iter_mut().for_each(|m| *m = 0.5);
+            }
+            u = -1e-3 * mu[0] * x[1];
+        }
+        let dx = vehicle.derivatives(std::hint::black_box(x), steer + u, 0.0);
+        x = [x[0] + h * dx[0], x[1] + h * dx[1]];
+    }
+    std::hint::black_box(x);
+    t0.elapsed().as_secs_f64()
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -112,6 +140,11 @@ pub fn run(json: bool, campaign_runs: usize) -> Result<(), CliError> {
         Ok::<_, CliError>((median(times), rhs))
     };
     let (simulate_rk4_s, simulate_rk4_rhs) = time_simulation(Integrator::Rk4, 11)?;
+    let rhs_floor_s = median(
+        (0..11)
+            .map(|_| transcendental_floor(&fit.vehicle, ts))
+            .collect(),
+    );
     let (simulate_dp45_s, simulate_dp45_rhs) = time_simulation(
         Integrator::Dp45 {
             rtol: case.campaign.rtol,
@@ -147,6 +180,7 @@ pub fn run(json: bool, campaign_runs: usize) -> Result<(), CliError> {
         simulate_20s_rhs: simulate_rk4_rhs,
         simulate_20s_dp45_s: simulate_dp45_s,
         simulate_20s_dp45_rhs: simulate_dp45_rhs,
+        rhs_floor_80000_s: rhs_floor_s,
         campaign_runs,
         campaign_1000_s: campaign_s * 1000.0 / campaign_runs as f64,
         campaign_runs_per_s: campaign_runs as f64 / campaign_s,
@@ -159,8 +193,8 @@ pub fn run(json: bool, campaign_runs: usize) -> Result<(), CliError> {
         );
     } else {
         println!(
-            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation RK4 1 kHz {:.4} s ({} rhs), DP45 rtol 1e-6 {:.4} s ({} rhs) | campaign of {} runs: {:.2} s per 1000 runs ({:.0} runs/s, {} threads)",
-            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.simulate_20s_dp45_s, r.simulate_20s_dp45_rhs, r.campaign_runs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads
+            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation RK4 1 kHz {:.4} s ({} rhs), DP45 rtol 1e-6 {:.4} s ({} rhs); floor of 80 000 rhs {:.4} s | campaign of {} runs: {:.2} s per 1000 runs ({:.0} runs/s, {} threads)",
+            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.simulate_20s_dp45_s, r.simulate_20s_dp45_rhs, r.rhs_floor_80000_s, r.campaign_runs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads
         );
     }
     Ok(())
