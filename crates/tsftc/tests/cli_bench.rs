@@ -1,0 +1,43 @@
+//! `tsftc bench --json`: the keys are a contract; the figures are timed, so only their sanity is
+//! checked here (performance targets live in the bench itself, never in tests).
+
+use std::process::Command;
+
+#[test]
+fn bench_json_has_every_contract_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tsftc"))
+        .args(["bench", "--json", "--campaign-runs", "4"])
+        .current_dir(dir.path())
+        .output()
+        .expect("the binary runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    for key in [
+        "fit_s",
+        "observer_build_s",
+        "observer_solve_s",
+        "controller_s",
+        "certificate_s",
+        "simulate_20s_s",
+        "simulate_20s_dp45_s",
+        "rhs_floor_80000_s",
+        "campaign_1000_s",
+        "campaign_runs_per_s",
+    ] {
+        let s = v[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key} missing in {v}"));
+        assert!(s.is_finite() && s > 0.0, "{key} = {s}");
+    }
+    // RK4 at 1 kHz over 20 s: four evaluations per step, plus a few at switch-time samples
+    let rhs = v["simulate_20s_rhs"].as_u64().unwrap();
+    assert!((80_000..80_100).contains(&rhs), "{rhs} rhs");
+    assert!(v["simulate_20s_dp45_rhs"].as_u64().unwrap() < rhs / 10);
+    assert_eq!(v["campaign_runs"].as_u64(), Some(4));
+    assert!(v["threads"].as_u64().unwrap() >= 1);
+}
