@@ -892,7 +892,15 @@ pub fn figures(f: &ShardFile) -> Vec<report::Figure> {
             label: label.into(),
             x: v.iter().map(|r| r.params[0]).collect(),
             y: v.iter().map(|r| r.params[1]).collect(),
-            style: LineStyle::markers(color),
+            // smaller dots as the campaign grows, so 10 000 runs do not paint the panel solid
+            style: LineStyle {
+                width: match f.records.len() {
+                    0..=1000 => 3,
+                    1001..=4000 => 2,
+                    _ => 1,
+                },
+                ..LineStyle::markers(color)
+            },
         };
         Panel {
             title: format!("pass / fail {law}"),
