@@ -111,6 +111,11 @@ impl CompiledScenario {
         self.switches.get(k).is_some_and(|&sw| sw <= t + 1e-12)
     }
 
+    /// Whether `t` lies in a rough interval (ends included).
+    pub fn is_rough_at(&self, t: f64) -> bool {
+        self.rough.iter().any(|&(a, b)| a <= t && t <= b)
+    }
+
     /// Whether the open interval (t0, t1) meets a rough interval.
     pub fn is_rough(&self, t0: f64, t1: f64) -> bool {
         self.rough.iter().any(|&(a, b)| a < t1 && b > t0)
@@ -263,9 +268,14 @@ struct LoopSystem<'a, P: Plant, M: PremiseMap> {
 
 impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
     fn signals(&mut self, t: f64, probe: f64) {
-        // RK4's two midpoint stages share (t, probe): evaluate the signals once
-        if self.signals_at == Some((t, probe)) {
-            return;
+        // RK4's two midpoint stages share (t, probe), and its last stage and the next sample
+        // share t: away from switch times and noise the probe side cannot matter, so the
+        // signals are evaluated once per distinct time.
+        if let Some((at, side)) = self.signals_at {
+            let sc = self.setup.scenario;
+            if at == t && (side == probe || !(sc.is_switch(t) || sc.is_rough_at(t))) {
+                return;
+            }
         }
         self.signals_at = Some((t, probe));
         let sc = self.setup.scenario;
