@@ -206,6 +206,33 @@ fn plain_rk4(lp: &Loop, scenario: &Scenario) -> Vec<[f64; 5]> {
     states
 }
 
+/// Held noise on (0.5, 1.0) s.
+fn noise_window(seed: u64, hold: f64) -> Signal {
+    Signal::Piecewise {
+        pieces: vec![piece(
+            0.5,
+            1.0,
+            End::Closed,
+            End::Open,
+            Signal::Noise {
+                std: 0.5,
+                seed,
+                hold,
+            },
+        )],
+    }
+}
+
+/// Largest gap between the plant states (trace columns 1 and 2) of two runs.
+fn worst_state_gap<'a>(
+    a: impl Iterator<Item = &'a [f64]>,
+    b: impl Iterator<Item = [f64; 2]>,
+) -> f64 {
+    a.zip(b)
+        .map(|(r, p)| (r[1] - p[0]).abs().max((r[2] - p[1]).abs()))
+        .fold(0.0, f64::max)
+}
+
 #[test]
 fn rk4_with_first_stage_reuse_matches_the_plain_loop() {
     let lp = design();
@@ -236,11 +263,10 @@ fn rk4_with_first_stage_reuse_matches_the_plain_loop() {
     assert_eq!(rows.len(), plain.len());
     // Trace columns: t, x1, x2, x1 est, x2 est, f1, f1 est, …; the estimate is z + H y, so compare
     // the plant states directly.
-    let worst = rows
-        .iter()
-        .zip(&plain)
-        .map(|(r, p)| (r[1] - p[0]).abs().max((r[2] - p[1]).abs()))
-        .fold(0.0, f64::max);
+    let worst = worst_state_gap(
+        rows.iter().map(|r| &r[..]),
+        plain.iter().map(|p| [p[0], p[1]]),
+    );
     assert!(worst < 1e-12, "plant states differ by {worst:e}");
     // 4 evaluations per step, plus one more at each sample that is a switch time (the value as
     // written there differs from the next step's)
@@ -258,47 +284,20 @@ fn rk4_with_noise_matches_the_plain_loop() {
     // sample instant and at the next step's midpoint: with a 1.2345 ms hold on 1 ms steps, about
     // half of the hold boundaries fall between the two (and none on a midpoint).
     let lp = design();
-    let noise = Signal::Piecewise {
-        pieces: vec![piece(
-            0.5,
-            1.0,
-            End::Closed,
-            End::Open,
-            Signal::Noise {
-                std: 0.5,
-                seed: 3,
-                hold: 1.2345e-3,
-            },
-        )],
-    };
-    let sc = scenario(noise);
+    let sc = scenario(noise_window(3, 1.2345e-3));
     let (rows, _) = run(&lp, &sc, Integrator::Rk4);
     let plain = plain_rk4(&lp, &sc);
-    let worst = rows
-        .iter()
-        .zip(&plain)
-        .map(|(r, p)| (r[1] - p[0]).abs().max((r[2] - p[1]).abs()))
-        .fold(0.0, f64::max);
+    let worst = worst_state_gap(
+        rows.iter().map(|r| &r[..]),
+        plain.iter().map(|p| [p[0], p[1]]),
+    );
     assert!(worst < 1e-12, "plant states differ by {worst:e}");
 }
 
 #[test]
 fn dormand_prince_hands_noise_windows_to_rk4() {
     let lp = design();
-    let noise = Signal::Piecewise {
-        pieces: vec![piece(
-            0.5,
-            1.0,
-            End::Closed,
-            End::Open,
-            Signal::Noise {
-                std: 0.5,
-                seed: 7,
-                hold: 1e-3,
-            },
-        )],
-    };
-    let sc = scenario(noise);
+    let sc = scenario(noise_window(7, 1e-3));
     let (fixed, fixed_stats) = run(&lp, &sc, Integrator::Rk4Sampled { sample: 0.05 });
     let (adaptive, adaptive_stats) = run(
         &lp,
@@ -310,11 +309,10 @@ fn dormand_prince_hands_noise_windows_to_rk4() {
         },
     );
     assert_eq!(fixed.len(), adaptive.len());
-    let worst = fixed
-        .iter()
-        .zip(&adaptive)
-        .map(|(a, b)| (a[1] - b[1]).abs().max((a[2] - b[2]).abs()))
-        .fold(0.0, f64::max);
+    let worst = worst_state_gap(
+        fixed.iter().map(|r| &r[..]),
+        adaptive.iter().map(|r| [r[1], r[2]]),
+    );
     // Both see the same noise sequence on the same grid inside the window; outside, the two
     // integrators agree to their accuracy. Stepping over the window adaptively would see the
     // noise at one probe per segment and miss this by orders of magnitude.
