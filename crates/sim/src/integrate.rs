@@ -33,7 +33,6 @@ pub struct Stats {
 pub struct Scratch {
     k: [Vec<f64>; 7],
     tmp: Vec<f64>,
-    err: Vec<f64>,
     first_ready: bool,
     dense: DenseStep,
 }
@@ -76,7 +75,6 @@ impl Scratch {
         Self {
             k: std::array::from_fn(|_| vec![0.0; n]),
             tmp: vec![0.0; n],
-            err: vec![0.0; n],
             first_ready: false,
             dense: DenseStep {
                 t0: 0.0,
@@ -277,7 +275,6 @@ pub fn dp45_segment<S: System>(
         let mut err2 = 0.0f64;
         for i in 0..n {
             let e: f64 = (0..7).map(|s| E[s] * sc.k[s][i]).sum::<f64>() * step;
-            sc.err[i] = e;
             let scale = atol + rtol * w[i].abs().max(sc.tmp[i].abs());
             err2 += (e / scale).powi(2);
         }

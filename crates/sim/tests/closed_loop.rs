@@ -25,6 +25,22 @@ struct Loop {
     controller: ControllerDesign,
 }
 
+impl Loop {
+    /// The runtime under test. Without fault compensation the faults reach the plant (with it,
+    /// the fault estimate is exact here and the plant would not see them).
+    fn runtime(&self) -> ObserverController {
+        let m = &self.model;
+        ObserverController::new(
+            &self.observer,
+            &self.controller,
+            &m.rules,
+            &m.df,
+            Law::NoFtc,
+        )
+        .unwrap()
+    }
+}
+
 fn design() -> Loop {
     let a = vec![
         DMatrix::from_row_slice(2, 2, &[-3.0, -1.0, 1.0, -2.5]),
@@ -120,16 +136,7 @@ fn scenario(fault: Signal) -> Scenario {
 fn run(lp: &Loop, scenario: &Scenario, integrator: Integrator) -> (Vec<Vec<f64>>, Stats) {
     let m = &lp.model;
     let compiled = scenario.compile(2, 1, 1, 1).unwrap();
-    let runtime = ObserverController::new(
-        &lp.observer,
-        &lp.controller,
-        &m.rules,
-        &m.df,
-        // Without fault compensation the faults reach the plant (with it, the fault estimate
-        // is exact here and the plant would not see them).
-        Law::NoFtc,
-    )
-    .unwrap();
+    let runtime = lp.runtime();
     let plant = TsPlant {
         model: m,
         premise: &Slip,
@@ -160,16 +167,7 @@ fn plain_rk4(lp: &Loop, scenario: &Scenario) -> Vec<[f64; 5]> {
     .iter()
     .map(|s| s.compile().unwrap())
     .collect();
-    let mut rt = ObserverController::new(
-        &lp.observer,
-        &lp.controller,
-        &m.rules,
-        &m.df,
-        // Without fault compensation the faults reach the plant (with it, the fault estimate
-        // is exact here and the plant would not see them).
-        Law::NoFtc,
-    )
-    .unwrap();
+    let mut rt = lp.runtime();
     let plant = TsPlant {
         model: m,
         premise: &Slip,
