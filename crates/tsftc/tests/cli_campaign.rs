@@ -186,6 +186,8 @@ fn bad_campaign_sections_are_input_errors() {
             "[campaign]\nfault_kinds = [\"meteor\"]\n",
             "meteor",
         ),
+        ("atol.toml", "[campaign]\natol = -1e-8\n", "atol"),
+        ("rtol.toml", "[campaign]\nrtol = 0.0\n", "rtol"),
     ];
     for (file, text, needle) in cases {
         std::fs::write(dir.path().join(file), format!("name = \"b\"\n{text}")).unwrap();

@@ -201,4 +201,9 @@ fn bad_scenarios_are_input_errors() {
     let o = tsftc(&["simulate", "f.toml"], dir.path());
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("formula"));
+    let atol = "name = \"a\"\n[simulation]\nintegrator = \"dp45\"\natol = 0.0\n";
+    std::fs::write(dir.path().join("a.toml"), atol).unwrap();
+    let o = tsftc(&["simulate", "a.toml"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("atol"));
 }
