@@ -24,5 +24,7 @@ mod solution;
 pub use compile::{svec_index, svec_len, CompiledProblem};
 pub use error::LmiError;
 pub use expr::{Expr, LinForm};
-pub use problem::{Constraint, ConstraintKind, Objective, Problem, Settings, Var, VarKind};
-pub use solution::{ConstraintCheck, Solution, Status};
+pub use problem::{
+    Constraint, ConstraintKind, Objective, Problem, Settings, Var, VarKind, BACK_OFFS,
+};
+pub use solution::{ConstraintCheck, PriorSolve, Solution, Status};

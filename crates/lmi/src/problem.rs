@@ -2,7 +2,7 @@
 
 use crate::compile::compile;
 use crate::expr::{Expr, LinForm};
-use crate::solution::{solve_compiled, Solution};
+use crate::solution::{solve_compiled, PriorSolve, Solution, Status};
 use crate::LmiError;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -401,6 +401,106 @@ impl Problem {
         if first.verified() || first.status.is_infeasible() {
             return Ok(first);
         }
+        self.recentre(first, objective_slack)
+    }
+
+    /// Solves; when the optimum is not reached cleanly (status not [`Status::Solved`], or the
+    /// point fails the strict f64 re-check) the objective is **backed off**: the constraints
+    /// are solved again as a feasibility problem with the objective bounded [`BACK_OFFS`]
+    /// (relative) on the far side of the first optimum (`c(x) ≤ c* + δ|c*|` when minimising).
+    ///
+    /// Why: at the exact optimum of many LMI problems strict complementarity fails (measured
+    /// on the embedded cases' certificates, observers and controllers: in the active vertex
+    /// blocks slack and multiplier eigenvalues tend to zero together), so the interior-point
+    /// method stalls and ends [`Status::AlmostSolved`], and neither scaling nor Clarabel's
+    /// regularisation, refinement or step settings change that (measured). The
+    /// level set δ above the optimum has an interior, which a feasibility solve reaches
+    /// cleanly, and its point lies away from the boundary the strict re-check must clear
+    /// ("backing off", Löfberg, *Pre- and post-processing sum-of-squares programs in
+    /// practice*, IEEE TAC 54(5), 2009).
+    ///
+    /// The returned point is re-checked against the ORIGINAL constraints; its objective (the
+    /// value at the point) is at most δ worse than the first optimum; the first solve and any
+    /// failed back-off are kept in [`Solution::prior`]. When no back-off ends `Solved` and
+    /// verified, a verified first point is returned as it is, else
+    /// [`Problem::solve_certified`]'s re-centring follows.
+    pub fn solve_backed_off(&self, objective_slack: f64) -> Result<Solution, LmiError> {
+        let first = self.solve()?;
+        if (first.status == Status::Solved && first.verified()) || first.status.is_infeasible() {
+            return Ok(first);
+        }
+        if let Some(backed_off) = self.back_off(&first)? {
+            return Ok(backed_off);
+        }
+        if first.verified() {
+            return Ok(first);
+        }
+        self.recentre(first, objective_slack)
+    }
+
+    /// The back-off of [`Problem::solve_backed_off`]; `None` when there is no objective, the
+    /// first solve has no point, or no back-off ends `Solved` and verified.
+    fn back_off(&self, first: &Solution) -> Result<Option<Solution>, LmiError> {
+        let (expr, minimize) = match &self.objective {
+            Objective::Minimize(e) => (e, true),
+            Objective::Maximize(e) => (e, false),
+            Objective::Feasibility => return Ok(None),
+        };
+        // Only a point the solver calls (almost) optimal locates the optimum; the last iterate
+        // of a stalled or interrupted solve may be far from it.
+        let Some(optimum) = first.objective.filter(|v| v.is_finite()) else {
+            return Ok(None);
+        };
+        if !first.status.has_point() {
+            return Ok(None);
+        }
+        let mut prior = vec![PriorSolve::of(first)];
+        for (delta, keep_objective) in BACK_OFFS {
+            // relative to |c*|; an optimum of exactly 0 is backed off by δ·1e-9 absolute
+            let step = delta * optimum.abs().max(1e-9);
+            let level = if minimize {
+                optimum + step
+            } else {
+                optimum - step
+            };
+            let mut p = self.clone();
+            if keep_objective {
+                // c(x) ≥ level while minimising c: the level row alone is active, the matrix
+                // inequalities strictly feasible
+                if minimize {
+                    p.at_least("objective backed off", expr.clone(), level)?;
+                } else {
+                    p.at_most("objective backed off", expr.clone(), level)?;
+                }
+            } else {
+                // c(x) ≤ level and no objective: the interior-point method heads for the
+                // centre of the level set, away from the boundary the re-check must clear
+                p.objective = Objective::Feasibility;
+                if minimize {
+                    p.at_most("objective backed off", expr.clone(), level)?;
+                } else {
+                    p.at_least("objective backed off", expr.clone(), level)?;
+                }
+            }
+            let mut sol = p.solve()?;
+            // judged by the ORIGINAL constraints (the level row is not one of them), and
+            // reporting the original objective at the point
+            sol.checks = crate::solution::recheck(self, &sol.x);
+            sol.objective = Some(expr.entry(0, 0).eval(&sol.x));
+            if sol.status == Status::Solved && sol.verified() {
+                sol.prior = prior;
+                sol.back_off = Some(delta);
+                sol.build_seconds += first.build_seconds;
+                return Ok(Some(sol));
+            }
+            prior.push(PriorSolve::of(&sol));
+        }
+        Ok(None)
+    }
+
+    /// The re-centring of [`Problem::solve_certified`] after a first solve whose point the f64
+    /// re-check rejected.
+    fn recentre(&self, first: Solution, objective_slack: f64) -> Result<Solution, LmiError> {
         let mut p = self.clone();
         p.objective = Objective::Feasibility;
         let t = p.scalar("re-centring margin t");
@@ -438,12 +538,23 @@ impl Problem {
             Objective::Feasibility => None,
             Objective::Minimize(e) | Objective::Maximize(e) => Some(e.entry(0, 0).eval(&second.x)),
         };
-        second.iterations += first.iterations;
+        if !second.verified() {
+            return Ok(first);
+        }
+        second.prior = std::iter::once(PriorSolve::of(&first))
+            .chain(first.prior.iter().cloned())
+            .collect();
         second.build_seconds += first.build_seconds;
-        second.solve_seconds += first.solve_seconds;
-        Ok(if second.verified() { second } else { first })
+        Ok(second)
     }
 }
+
+/// The back-offs [`Problem::solve_backed_off`] tries in turn: (relative δ, keep the objective).
+/// First the feasibility form at 0.1 %, the faster form (measured on the embedded cases: 16–21
+/// iterations against 19–26 for the other); then, at 1 %, the form that keeps minimising with
+/// the objective held at the level, which the paper observer structure needs (its feasibility
+/// form stalls up to 3 %); last the feasibility form at 1 %.
+pub const BACK_OFFS: [(f64, bool); 3] = [(1e-3, false), (1e-2, true), (1e-2, false)];
 
 /// Rejects an expression that is not symmetric in every realisation of the variables.
 fn check_symmetric(expr: &Expr, name: &str) -> Result<(), LmiError> {

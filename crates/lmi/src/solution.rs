@@ -123,7 +123,39 @@ pub struct Solution {
     pub dual_residual: f64,
     /// One re-check per constraint, in the order they were added.
     pub checks: Vec<ConstraintCheck>,
+    /// Solves that preceded this one and whose points were not kept: the optimum search of
+    /// [`crate::Problem::solve_backed_off`], failed back-offs, the first solve of a re-centring.
+    /// `iterations` counts this solve only; [`Solution::total_iterations`] counts all.
+    pub prior: Vec<PriorSolve>,
+    /// The relative back-off of the objective this point was solved at, if any
+    /// ([`crate::Problem::solve_backed_off`]).
+    pub back_off: Option<f64>,
     problem_id_vars: Vec<Var>,
+}
+
+/// Statistics of a solve whose point was not kept (see [`Solution::prior`]).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PriorSolve {
+    /// Its status.
+    pub status: Status,
+    /// Its interior-point iterations.
+    pub iterations: u32,
+    /// Seconds in Clarabel.
+    pub solve_seconds: f64,
+    /// The user's objective at its point.
+    pub objective: Option<f64>,
+}
+
+impl PriorSolve {
+    /// The statistics of `sol` (its own, not its priors').
+    pub fn of(sol: &Solution) -> Self {
+        Self {
+            status: sol.status,
+            iterations: sol.iterations,
+            solve_seconds: sol.solve_seconds,
+            objective: sol.objective,
+        }
+    }
 }
 
 impl Solution {
@@ -143,6 +175,16 @@ impl Solution {
     /// The scalar value of a 1×1 variable.
     pub fn scalar(&self, v: &Var) -> f64 {
         self.value(v)[(0, 0)]
+    }
+
+    /// Iterations of this solve and of every [`Solution::prior`] one.
+    pub fn total_iterations(&self) -> u32 {
+        self.iterations + self.prior.iter().map(|p| p.iterations).sum::<u32>()
+    }
+
+    /// Seconds in Clarabel for this solve and every [`Solution::prior`] one.
+    pub fn total_solve_seconds(&self) -> f64 {
+        self.solve_seconds + self.prior.iter().map(|p| p.solve_seconds).sum::<f64>()
     }
 
     /// Every constraint holds in our own f64 re-check and the solver returned a point.
@@ -286,6 +328,8 @@ pub(crate) fn solve_compiled(
         primal_residual: sol.r_prim,
         dual_residual: sol.r_dual,
         checks,
+        prior: Vec::new(),
+        back_off: None,
         problem_id_vars: problem.vars().to_vec(),
     })
 }

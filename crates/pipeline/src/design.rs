@@ -836,15 +836,15 @@ fn cert_line(name: &str, c: &Certificate) -> String {
         "NOT verified"
     };
     format!(
-        "  {name}: η = {:.4}, {} vertices, worst re-evaluated eigenvalue {:.3e}, min eig P {:.3e}, solver {} ({} it.) — {verdict}\n",
-        c.eta, c.vertices, c.worst_eigenvalue, c.min_eig_p, c.lmi.status, c.lmi.iterations
+        "  {name}: η = {:.4}, {} vertices, worst re-evaluated eigenvalue {:.3e}, min eig P {:.3e}, solver {} — {verdict}\n",
+        c.eta, c.vertices, c.worst_eigenvalue, c.min_eig_p, c.lmi.solve_text()
     )
 }
 
 /// One line on the observer: structure, γ, λ, E, LMI statistics and the worst re-checked eigenvalue.
 pub(crate) fn observer_line(o: &ObserverDesign) -> String {
     format!(
-        "{}, {}: γ = {:.4}, λ = {:.4}, det E = {:.3e}, cond E = {:.1}; {} LMIs, solver {} in {} iterations, worst re-evaluated eigenvalue {:.2e}",
+        "{}, {}: γ = {:.4}, λ = {:.4}, det E = {:.3e}, cond E = {:.1}; {} LMIs, solver {}, worst re-evaluated eigenvalue {:.2e}",
         o.structure.label(),
         o.variant.label(),
         o.gamma,
@@ -852,8 +852,7 @@ pub(crate) fn observer_line(o: &ObserverDesign) -> String {
         o.det_e,
         o.cond_e,
         o.lmi.lmis,
-        o.lmi.status,
-        o.lmi.iterations,
+        o.lmi.solve_text(),
         o.lmi.worst_eigenvalue.unwrap_or(f64::NAN)
     )
 }
@@ -884,12 +883,11 @@ pub fn summary(d: &DesignFile) -> String {
         );
     }
     s += &format!(
-        "controller ({}, α = {:.3}): {} LMIs, {} in {} it.\n",
+        "controller ({}, α = {:.3}): {} LMIs, {}\n",
         c.relaxation.label(),
         c.alpha,
         c.lmi.lmis,
-        c.lmi.status,
-        c.lmi.iterations
+        c.lmi.solve_text()
     );
     // row by row (`; ` between rows): a gain with several inputs is not a flat list
     for (k, kk) in c.k.iter().enumerate() {

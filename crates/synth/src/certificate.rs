@@ -295,8 +295,8 @@ pub fn certify(
     // are counted in the report.
     let (mut spent_iterations, mut spent_seconds) = (0, 0.0);
     let mut spend = |d: &Dissipation| {
-        spent_iterations += d.solution.iterations;
-        spent_seconds += d.solution.solve_seconds;
+        spent_iterations += d.solution.total_iterations();
+        spent_seconds += d.solution.total_solve_seconds();
     };
     let bounded = solve_dissipation_bounded(
         sc.clone(),
@@ -340,7 +340,7 @@ pub fn certify(
     }
     let sol = &d.solution;
     let mut lmi = LmiReport::from_solution(sol);
-    lmi.iterations += spent_iterations;
+    lmi.prior_iterations += spent_iterations;
     lmi.solve_seconds += spent_seconds;
     // Distinct vertex LMIs solved (equal vertices, e.g. from equal gains, are imposed once;
     // every vertex is still re-checked below).

@@ -26,15 +26,17 @@ pub mod validate;
 pub use error::SynthError;
 pub use report::LmiReport;
 
-/// Solves with tight tolerances and re-centres when the f64 re-check rejects the point (the
-/// large λ² of the mismatch channels makes these problems badly scaled); the objective may
-/// grow by at most 1e-4 relative in the re-centring.
+/// Solves with tight tolerances, backing the objective off when the optimum is degenerate
+/// (`lmi::Problem::solve_backed_off`: the point returned ends `Solved` and passes the strict
+/// f64 re-check, at an objective at most 1 % above the optimum), else re-centring with the
+/// objective within 1e-4 relative; the default tolerances are tried only when the tight ones
+/// give no verified point.
 pub(crate) fn solve_recentred(prob: &lmi::Problem) -> Result<lmi::Solution, lmi::LmiError> {
     let mut tight = prob.clone();
     tight.settings.tol_feas = 1e-10;
     tight.settings.tol_gap_abs = 1e-10;
     tight.settings.tol_gap_rel = 1e-10;
-    let sol = tight.solve_certified(1e-4)?;
+    let sol = tight.solve_backed_off(1e-4)?;
     if sol.verified() {
         return Ok(sol);
     }

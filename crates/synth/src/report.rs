@@ -6,11 +6,22 @@ use serde::{Deserialize, Serialize};
 pub struct LmiReport {
     /// Mapped solver status.
     pub status: Status,
-    /// Interior-point iterations.
+    /// Interior-point iterations of the solve whose point is reported.
     pub iterations: u32,
+    /// Iterations of the solves before it whose points were not kept (the optimum search
+    /// before a back-off, failed attempts; `lmi::Solution::prior`): the total cost is
+    /// `iterations + prior_iterations`.
+    #[serde(default)]
+    pub prior_iterations: u32,
+    /// Status of the first solve when it was not the one reported (the optimum search).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search_status: Option<Status>,
+    /// Relative back-off of the objective of the reported solve (`lmi::Problem::solve_backed_off`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub back_off: Option<f64>,
     /// Seconds building the Clarabel problem.
     pub build_seconds: f64,
-    /// Seconds in Clarabel.
+    /// Seconds in Clarabel (every solve, the prior ones included).
     pub solve_seconds: f64,
     /// Clarabel's primal residual.
     pub primal_residual: f64,
@@ -33,8 +44,11 @@ impl LmiReport {
         Self {
             status: sol.status,
             iterations: sol.iterations,
+            prior_iterations: sol.total_iterations() - sol.iterations,
+            search_status: sol.prior.first().map(|p| p.status),
+            back_off: sol.back_off,
             build_seconds: sol.build_seconds,
-            solve_seconds: sol.solve_seconds,
+            solve_seconds: sol.total_solve_seconds(),
             primal_residual: sol.primal_residual,
             dual_residual: sol.dual_residual,
             worst_eigenvalue: sol.worst_lmi_eigenvalue(),
@@ -42,5 +56,26 @@ impl LmiReport {
             lmis: sol.checks.len(),
             first_failure: sol.first_failure().map(|c| c.name.clone()),
         }
+    }
+
+    /// "solved in 19 it.", with the search that preceded a back-off when there was one
+    /// ("solved in 19 it. (objective backed off 0.1 % after a search that ended almost
+    /// solved in 22 it.)"), for the text reports.
+    pub fn solve_text(&self) -> String {
+        let mut s = format!("{} in {} it.", self.status, self.iterations);
+        match (self.back_off, self.search_status) {
+            (Some(delta), Some(search)) => {
+                s += &format!(
+                    " (objective backed off {} % after a search that ended {search}; {} it. before)",
+                    delta * 100.0,
+                    self.prior_iterations
+                );
+            }
+            _ if self.prior_iterations > 0 => {
+                s += &format!(" ({} it. in earlier solves)", self.prior_iterations);
+            }
+            _ => {}
+        }
+        s
     }
 }

@@ -23,8 +23,10 @@ fn random_stable(rng: &mut StdRng, n: usize) -> DMatrix<f64> {
     g - DMatrix::identity(n, n) * (abscissa + rng.random_range(0.05..0.5))
 }
 
-/// Solves and re-checks every original vertex matrix in f64; returns γ.
-fn gamma_checked(a: &[DMatrix<f64>], b: &DMatrix<f64>, cz: &DMatrix<f64>) -> f64 {
+/// Solves and re-checks every original vertex matrix in f64; returns γ and the relative
+/// back-off of γ² the solve reports (0 when the optimum itself was returned): the answer lies
+/// in `[γ_opt, γ_opt √(1 + δ)]` (`lmi::Problem::solve_backed_off`).
+fn gamma_checked(a: &[DMatrix<f64>], b: &DMatrix<f64>, cz: &DMatrix<f64>) -> (f64, f64) {
     let czz = cz.transpose() * cz;
     let av: Vec<&DMatrix<f64>> = a.iter().collect();
     let bv = vec![b; a.len()];
@@ -44,7 +46,7 @@ fn gamma_checked(a: &[DMatrix<f64>], b: &DMatrix<f64>, cz: &DMatrix<f64>) -> f64
         g >= gref * (1.0 - 1e-9),
         "bound {g} below a vertex norm {gref}"
     );
-    g
+    (g, d.solution.back_off.unwrap_or(0.0))
 }
 
 #[test]
@@ -64,15 +66,18 @@ fn common_bound_does_not_depend_on_state_coordinates() {
             .collect();
         let sd = DMatrix::from_fn(n, n, |i, j| if i == j { s[i] } else { 0.0 });
         let si = DMatrix::from_fn(n, n, |i, j| if i == j { 1.0 / s[i] } else { 0.0 });
-        let plain = gamma_checked(&[a1.clone(), a2.clone()], &b, &cz);
-        let scaled = gamma_checked(
+        let (plain, back_plain) = gamma_checked(&[a1.clone(), a2.clone()], &b, &cz);
+        let (scaled, back_scaled) = gamma_checked(
             &[&si * &a1 * &sd, &si * &a2 * &sd],
             &(&si * &b),
             &(&cz * &sd),
         );
+        // Both lie in [γ_opt, γ_opt √(1 + δ)] to the solver's accuracy (1e-4).
+        let backed_off = (1.0 + back_plain.max(back_scaled)).sqrt() - 1.0;
         assert!(
-            (plain - scaled).abs() <= 1e-4 * plain,
-            "case {case}: {plain} in original coordinates, {scaled} in scaled ones"
+            (plain - scaled).abs() <= (1e-4 + backed_off) * plain,
+            "case {case}: {plain} in original coordinates, {scaled} in scaled ones \
+             (back-offs {back_plain}, {back_scaled})"
         );
     }
 }
@@ -137,7 +142,19 @@ fn certificate_reports_the_original_recheck_and_never_beats_the_vertex_norms() {
         let twin = certify(&vehicle_like_loop(-0.002, 1e-15), law, None, 1e-7).unwrap();
         assert!(twin.verified);
         assert_eq!(twin.lmi.lmis, verts.len() / 2);
-        assert!((twin.eta - c.eta).abs() <= 1e-4 * c.eta);
+        // both within their reported back-offs of the same optimum (η² backed off by δ)
+        let backed_off = (1.0 + c.lmi.back_off.unwrap_or(0.0))
+            .max(1.0 + twin.lmi.back_off.unwrap_or(0.0))
+            .sqrt()
+            - 1.0;
+        assert!(
+            (twin.eta - c.eta).abs() <= (1e-4 + backed_off) * c.eta,
+            "{law:?}: η {} vs twin {} (back-offs {:?}, {:?})",
+            c.eta,
+            twin.eta,
+            c.lmi.back_off,
+            twin.lmi.back_off
+        );
     }
 }
 
@@ -202,8 +219,10 @@ fn a_bounded_certificate_is_a_restriction_that_attains_its_optimum() {
         assert!(top <= bound * (1.0 + 1e-7), "P̃ reaches {top:e} > {bound:e}");
         let eta = d.gamma2.sqrt();
         assert!(eta >= lb * (1.0 - 1e-9), "η = {eta} below {lb}");
+        // η_opt(p̄) cannot rise as p̄ grows; the answer lies within its back-off above it
+        let backed_off = (1.0 + d.solution.back_off.unwrap_or(0.0)).sqrt();
         assert!(
-            eta <= last * (1.0 + 1e-6),
+            eta <= last * backed_off * (1.0 + 1e-6),
             "η = {eta} rose above {last} as p̄ grew"
         );
         for v in &verts {

@@ -197,7 +197,8 @@ fn every_stable_single_vertex_system_gets_a_verified_exact_l2_gain() {
             );
             // Tight up to the margin: with M ⪯ −ε' I (ε ≤ ε' ≤ 2ε, see synth::scaling) the
             // optimum is γ² = ε' + ‖[C; √ε' I](sI − A)⁻¹B‖∞² (bounded-real lemma for the
-            // augmented output), and the re-centring may give up 1e-4 of γ².
+            // augmented output), the re-centring may give up 1e-4 of γ², and a back-off of a
+            // degenerate optimum the δ it reports (`lmi::Problem::solve_backed_off`).
             let eps2 = 2.0 * BRL_MARGIN;
             let mut c_aug = DMatrix::zeros(c.nrows() + a.nrows(), a.nrows());
             c_aug.view_mut((0, 0), c.shape()).copy_from(&c);
@@ -205,11 +206,13 @@ fn every_stable_single_vertex_system_gets_a_verified_exact_l2_gain() {
                 .view_mut((c.nrows(), 0), a.shape())
                 .copy_from(&(DMatrix::identity(a.nrows(), a.nrows()) * eps2.sqrt()));
             let aug = hinf_norm(&a, &b, &c_aug, 1e-10).unwrap().gamma;
-            assert!(
-                bound * bound <= (eps2 + aug * aug) * (1.0 + 2e-4),
-                "{ctx}: LMI bound {bound} not tight (exact {exact}, with the margin {aug})"
-            );
             let lmi = r.lmi.as_ref().unwrap();
+            let back_off = lmi.back_off.unwrap_or(0.0);
+            assert!(
+                bound * bound <= (eps2 + aug * aug) * (1.0 + 2e-4) * (1.0 + back_off),
+                "{ctx}: LMI bound {bound} not tight (exact {exact}, with the margin {aug}, \
+                 back-off {back_off})"
+            );
             assert!(lmi.verified && lmi.worst_eigenvalue.unwrap() < 0.0, "{ctx}");
             let sweep = sweep_peak(&a, &b, &c);
             assert!(

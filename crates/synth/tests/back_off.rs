@@ -1,0 +1,150 @@
+//! `lmi::Problem::solve_backed_off` on the bounded-real lemma (minimise γ², METHOD.md §6):
+//!
+//! - on one random SISO system the plain solve is clean, and the back-off must leave it alone:
+//!   the answer is the optimum, the exact H∞ norm (Hamiltonian method, `synth::hinf`,
+//!   independent of any LMI);
+//! - on the closed-loop vertices of vehicle-like FTC loops (Cz = I, common P) the optimum is
+//!   degenerate and the plain solve stalls short of `Solved`; the backed-off answer must end
+//!   `Solved`, pass the strict f64 re-check (redone here from P and γ² alone), and lie between
+//!   the largest vertex H∞ norm (a lower bound of any common-P γ) and the plain optimum raised
+//!   by the back-off it reports.
+
+use lmi::{Expr, Problem, Status};
+use nalgebra::DMatrix;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+mod common;
+use synth::certificate::{certify, closed_loop_vertices, Law};
+use synth::hinf::hinf_norm;
+use synth::scaling::dissipation_vertex_max_eig;
+
+fn random_matrix(rng: &mut StdRng, r: usize, c: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0))
+}
+
+/// `[[He(P A_v) + CᵀC, P B_v], [*, −γ² I]] ≺ 0` for every vertex, `P ≻ 0`, minimise γ², at
+/// tight tolerances.
+fn bounded_real(
+    vertices: &[(DMatrix<f64>, DMatrix<f64>)],
+    c: &DMatrix<f64>,
+) -> (Problem, lmi::Var, lmi::Var) {
+    let (n, nb) = (vertices[0].0.nrows(), vertices[0].1.ncols());
+    let mut prob = Problem::new();
+    prob.settings.tol_feas = 1e-10;
+    prob.settings.tol_gap_abs = 1e-10;
+    prob.settings.tol_gap_rel = 1e-10;
+    let p = prob.symmetric("P", n);
+    let g = prob.scalar("γ²");
+    prob.positive_definite("P ≻ 0", p.expr(), 1e-8).unwrap();
+    for (v, (a, b)) in vertices.iter().enumerate() {
+        let top = p
+            .expr()
+            .rmul(a)
+            .and_then(|x| x.he())
+            .and_then(|x| x.add(&Expr::constant(&(c.transpose() * c))))
+            .unwrap();
+        let pb = p.expr().rmul(b).unwrap();
+        let minus_g = g.expr().kron_left(&DMatrix::identity(nb, nb)).neg();
+        let m = Expr::sym_block(&[vec![Some(&top)], vec![Some(&pb.t()), Some(&minus_g)]]).unwrap();
+        prob.negative_definite(&format!("vertex {v}"), m, 1e-8)
+            .unwrap();
+    }
+    prob.minimize(g.expr()).unwrap();
+    (prob, p, g)
+}
+
+/// The strict re-check of every vertex at the answer, from P and γ² alone.
+fn recheck(
+    sol: &lmi::Solution,
+    p: &lmi::Var,
+    g: &lmi::Var,
+    vertices: &[(DMatrix<f64>, DMatrix<f64>)],
+    c: &DMatrix<f64>,
+) -> f64 {
+    let (pv, g2) = (sol.value(p), sol.scalar(g));
+    vertices
+        .iter()
+        .map(|(a, b)| dissipation_vertex_max_eig(&pv, a, b, &(c.transpose() * c), g2))
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+#[test]
+fn a_clean_solve_is_left_alone_and_is_the_hinf_norm() {
+    let mut rng = StdRng::seed_from_u64(11);
+    for case in 0..20 {
+        let n = rng.random_range(2..=5);
+        let g0 = random_matrix(&mut rng, n, n) * 2.0;
+        let abscissa = tsmodel::linalg::spectral_abscissa(&g0).unwrap();
+        let a = g0 - DMatrix::identity(n, n) * (abscissa + rng.random_range(0.1..1.0));
+        let b = random_matrix(&mut rng, n, 1);
+        let c = random_matrix(&mut rng, 1, n);
+        let exact = hinf_norm(&a, &b, &c, 1e-12).unwrap().gamma;
+        let vertices = [(a, b)];
+        let (prob, p, g) = bounded_real(&vertices, &c);
+        let plain = prob.solve().unwrap();
+        let sol = prob.solve_backed_off(1e-4).unwrap();
+        assert_eq!(sol.status, Status::Solved, "case {case}: {:?}", sol.status);
+        assert!(sol.verified(), "case {case}: {:?}", sol.first_failure());
+        assert!(recheck(&sol, &p, &g, &vertices, &c) < 0.0, "case {case}");
+        if plain.status == Status::Solved && plain.verified() {
+            assert!(
+                sol.back_off.is_none() && sol.prior.is_empty(),
+                "case {case}"
+            );
+            assert_eq!(sol.x, plain.x, "case {case}: a clean solve was replaced");
+        }
+        let gamma = sol.scalar(&g).sqrt();
+        let delta = sol.back_off.unwrap_or(0.0);
+        assert!(
+            gamma >= exact * (1.0 - 1e-6),
+            "case {case}: γ {gamma} < ‖G‖∞ {exact}"
+        );
+        assert!(
+            gamma <= exact * (1.0 + delta).sqrt() * (1.0 + 1e-4),
+            "case {case}: γ {gamma} above ‖G‖∞ {exact} backed off by {delta}"
+        );
+    }
+}
+
+#[test]
+fn a_degenerate_optimum_is_backed_off_solved_and_verified() {
+    // Through the certificate (`synth::certificate::certify`: the scaled dissipation solve,
+    // P̃ bounded first), as `tsftc design` runs it.
+    let mut backed = 0;
+    for (gain, twin) in [(-0.05, 0.2), (-0.002, 0.0), (-0.02, 0.5), (-0.1, 0.1)] {
+        let data = common::vehicle_like_loop(gain, twin);
+        for law in [Law::Ftc, Law::NoFtc] {
+            let verts = closed_loop_vertices(&data, law).unwrap();
+            let na = verts[0].a.nrows();
+            let czz = DMatrix::identity(na, na);
+            let lower = verts
+                .iter()
+                .map(|v| hinf_norm(&v.a, &v.b, &czz, 1e-12).unwrap().gamma)
+                .fold(0.0, f64::max);
+            let c = certify(&data, law, None, 1e-7).unwrap();
+            let what = format!("gain {gain}, twin {twin}, {law:?}");
+            assert_eq!(c.lmi.status, Status::Solved, "{what}: {:?}", c.lmi);
+            assert!(c.verified && c.lmi.verified, "{what}: {c:?}");
+            // this test's own re-check, from P and η alone
+            let worst = verts
+                .iter()
+                .map(|v| dissipation_vertex_max_eig(&c.p, &v.a, &v.b, &czz, c.eta * c.eta))
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert!(worst < 0.0, "{what}: λ_max = {worst:e}");
+            assert!(
+                c.eta >= lower * (1.0 - 1e-9),
+                "{what}: η {} < {lower}",
+                c.eta
+            );
+            if c.lmi.back_off.is_some() {
+                backed += 1;
+                assert!(
+                    c.lmi.search_status.is_some() && c.lmi.prior_iterations > 0,
+                    "{what}"
+                );
+            }
+        }
+    }
+    // these optima are degenerate: the back-off, not the plain solve, is what is tested here
+    assert!(backed >= 4, "only {backed} of 8 loops backed off");
+}
