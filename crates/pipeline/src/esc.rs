@@ -32,7 +32,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sim::bank::{BankMember, LogicParams, MemberOutputs, ObserverBank};
 use sim::run::{CompiledScenario, Trace};
-use synth::bank::{columns_of_identity, design_bank, BankDesign, BankOptions, DwellTime};
+use synth::bank::{
+    certify_switched, columns_of_identity, design_bank, BankDesign, BankOptions, DwellTime,
+    SwitchedCertificate, SwitchedLoop,
+};
 use synth::descriptor::{Plant, RuleOutputs};
 use vehicle::{esc_outputs, SingleTrack};
 
@@ -68,8 +71,20 @@ pub struct EscDesign {
     pub calibration_peaks: Vec<f64>,
     /// Calibration runs used (fault-free), and how many of them failed to simulate.
     pub calibration_runs: usize,
-    /// Hespanha–Morse dwell time of the nominal switched loop (below), enforced by the logic.
+    /// The dwell time the logic enforces: the certified one (`switching.dwell`) when every
+    /// mode of the switched loop is certified over the operating range, else `nominal_dwell`.
     pub dwell: DwellTime,
+    /// Hespanha–Morse dwell time of the nominal switched loop (mismatch channels left out,
+    /// METHOD.md §10b).
+    #[serde(default)]
+    pub nominal_dwell: Option<DwellTime>,
+    /// The switched loop's certificate over the plant's vertices with every mismatch channel
+    /// (METHOD.md §10c).
+    #[serde(default)]
+    pub switching: Option<SwitchedCertificate>,
+    /// `dwell` is the certified dwell time (`switching.certified`).
+    #[serde(default)]
+    pub dwell_certified: bool,
     /// Smallest constant bias per sensor isolated in steady state (noise-free, frozen rules).
     pub isolable_bias: Vec<f64>,
     /// The logic's parameters.
@@ -148,8 +163,12 @@ struct Fixed<'a> {
     section: &'a BankSection,
 }
 
-/// The bank plant: the fitted T–S model with the cluster's outputs (METHOD.md §3d).
-fn bank_plant(case: &Case, fit: &FitOutcome) -> Result<(Plant, f64), Error> {
+/// The bank plant: the fitted T–S model with the cluster's outputs (METHOD.md §3d), and the
+/// accelerometer's scale U_0.
+///
+/// # Errors
+/// When the plant matrices are inconsistent.
+pub fn bank_plant(case: &Case, fit: &FitOutcome) -> Result<(Plant, f64), Error> {
     let ts = &fit.ts;
     let esc = esc_outputs(
         &fit.vehicle,
@@ -256,7 +275,24 @@ pub fn design_esc(
         decays.push(l.decay);
         ps.push(l.p);
     }
-    let dwell = synth::bank::dwell_time(&ps, &decays)?;
+    let nominal = synth::bank::dwell_time(&ps, &decays)?;
+    // The certificate over the operating range (§10c): the law u = Σ ν_c K_c C_g x̂_h is the
+    // state feedback F_c = K_c C_g on the estimate.
+    let gains: Vec<DMatrix<f64>> = design
+        .controller
+        .k
+        .iter()
+        .map(|k| k * &design.plant.c)
+        .collect();
+    let switching = certify_switched(&SwitchedLoop {
+        plant: &plant,
+        bank: &bank,
+        gains: &gains,
+    })?;
+    let (dwell, dwell_certified) = match &switching.dwell {
+        Some(d) if switching.certified => (d.clone(), true),
+        _ => (nominal.clone(), false),
+    };
     let mut esc = EscDesign {
         accelerometer_scale: scale,
         bank,
@@ -272,6 +308,9 @@ pub fn design_esc(
         calibration_peaks: vec![0.0; hyps.len()],
         calibration_runs: section.calibration_runs,
         dwell,
+        nominal_dwell: Some(nominal),
+        switching: Some(switching),
+        dwell_certified,
         isolable_bias: Vec::new(),
         filter_tau: section.filter_tau,
         debounce: section.debounce,
@@ -1091,6 +1130,8 @@ pub fn summary(c: &EscCampaign) -> serde_json::Value {
             "calibration_peaks": c.esc.calibration_peaks,
             "calibration_runs": c.esc.calibration_runs,
             "dwell_s": c.esc.dwell.dwell,
+            "dwell_certified": c.esc.dwell_certified,
+            "switching": switching_json(&c.esc),
             "dwell_mu": c.esc.dwell.mu,
             "dwell_decay": c.esc.dwell.decay,
             "isolable_bias": c.esc.isolable_bias,
@@ -1240,6 +1281,65 @@ pub fn timeline_figure(name: &str, trace: &Trace, esc: &EscDesign) -> report::Fi
     }
 }
 
+/// The switched loop's certificate for design and run JSON (METHOD.md §10c): per mode the
+/// vertices, whether the core's LMI was solved and the f64 re-check passed, λ_h, the worst
+/// re-checked eigenvalues, the least stable vertex and the solver-independent checks; the
+/// certified dwell time (or null) and the one enforced.
+pub fn switching_json(esc: &EscDesign) -> serde_json::Value {
+    let Some(sw) = &esc.switching else {
+        return serde_json::Value::Null;
+    };
+    let modes: Vec<serde_json::Value> = sw
+        .modes
+        .iter()
+        .map(|m| {
+            let sensors: Vec<usize> = esc.bank.hypotheses[m.mode]
+                .sensors
+                .iter()
+                .map(|s| s + 1)
+                .collect();
+            serde_json::json!({
+                "mode": m.mode + 1,
+                "faulty_sensors": sensors,
+                "vertices": m.vertices,
+                "core_vertices": m.core_vertices,
+                "lmi_solved": m.solved,
+                "verified": m.verified,
+                "decay": finite(m.decay),
+                "core_decay": finite(m.core_decay),
+                "worst_lyapunov_eigenvalue": finite(m.worst_lyapunov_eigenvalue),
+                "worst_grid_eigenvalue": finite(m.worst_grid_eigenvalue),
+                "grid_points": m.grid_points,
+                "min_eig_p": finite(m.min_eig_p),
+                "vertices_hurwitz": m.hurwitz,
+                "worst_vertex_real_part": finite(m.worst_vertex_real_part),
+                "grid_worst_real_part": finite(m.grid_worst_real_part),
+                "hull_worst_real_part": finite(m.hull_worst_real_part),
+                "periodic_growth_rate": m.periodic_growth.as_ref().map(|g| g.rate),
+                "infeasibility_proof": m.infeasibility_proof,
+                "failure": m.failure,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "certified": sw.certified,
+        "modes": modes,
+        "certified_dwell": sw.dwell.as_ref().map(|d| serde_json::json!({
+            "dwell_s": d.dwell, "mu": d.mu, "decay": d.decay
+        })),
+        "nominal_dwell": esc.nominal_dwell.as_ref().map(|d| serde_json::json!({
+            "dwell_s": d.dwell, "mu": d.mu, "decay": d.decay
+        })),
+        "enforced_dwell_s": esc.dwell.dwell,
+        "notes": sw.notes,
+    })
+}
+
+/// NaN and ±∞ as JSON null.
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
 /// [`nominal_report`]'s answer: `diagnosis`, the bank's traces and the timeline figure.
 pub type NominalReport = (serde_json::Value, Vec<(String, Trace)>, report::Figure);
 
@@ -1269,6 +1369,8 @@ pub fn nominal_report(
         "confirm_s": esc.confirm,
         "variance_thresholds": esc.variance_thresholds,
         "dwell_s": esc.dwell.dwell,
+        "dwell_certified": esc.dwell_certified,
+        "switching": switching_json(&esc),
         "isolable_bias": esc.isolable_bias,
         "accelerometer_scale_m_s": esc.accelerometer_scale,
     });
@@ -1403,9 +1505,55 @@ pub fn report_paragraphs(case: &Case, diagnosis: &serde_json::Value) -> (Vec<Str
             run("fault_free")
         ),
     ];
-    let scope = format!(
-            "Scope: the certificate in the headline is of the loop on the case's own observer (its [model] sensors and D_f). The bank's switched loop is not certified: the dwell time the logic enforces, {:.2} s, is the Hespanha–Morse bound of the nominal switched loop (mismatch channels left out), not a certificate over the operating range (METHOD.md §10b).",
-            diagnosis["dwell_s"].as_f64().unwrap_or(f64::NAN)
-        );
+    let dwell = diagnosis["dwell_s"].as_f64().unwrap_or(f64::NAN);
+    let sw = &diagnosis["switching"];
+    let modes = sw["modes"].as_array().cloned().unwrap_or_default();
+    let head = "Scope: the certificate in the headline is of the loop on the case's own observer (its [model] sensors and D_f).";
+    let scope = if diagnosis["dwell_certified"].as_bool() == Some(true) {
+        let d = &sw["certified_dwell"];
+        format!(
+            "{head} The bank's switched loop is certified over the operating range: every mode has a common Lyapunov function over all its vertices (plant range, every observer's premise pair, the premise- and output-mismatch channels), re-checked in f64 and on a membership grid (METHOD.md §10c); the logic enforces the certified dwell time {dwell:.2} s (μ = {:.3}, λ = {:.3} 1/s).",
+            d["mu"].as_f64().unwrap_or(f64::NAN),
+            d["decay"].as_f64().unwrap_or(f64::NAN)
+        )
+    } else if modes.is_empty() {
+        format!(
+            "{head} The bank's switched loop is not certified: the dwell time the logic enforces, {dwell:.2} s, is the Hespanha–Morse bound of the nominal switched loop (mismatch channels left out), not a certificate over the operating range (METHOD.md §10b)."
+        )
+    } else {
+        let all_hurwitz = modes.iter().all(|m| {
+            m["vertices_hurwitz"].as_bool() == Some(true)
+                && m["grid_worst_real_part"].as_f64().is_some_and(|v| v < 0.0)
+        });
+        let failed: Vec<String> = modes
+            .iter()
+            .filter(|m| m["verified"].as_bool() != Some(true))
+            .map(|m| {
+                let proof = m["infeasibility_proof"]["proof"].as_bool() == Some(true);
+                format!(
+                    "mode {} (best P: λ_max(He(P A)) = {:.3e}; max Re λ of its vertices {:.3e}{})",
+                    m["mode"],
+                    m["worst_lyapunov_eigenvalue"].as_f64().unwrap_or(f64::NAN),
+                    m["worst_vertex_real_part"].as_f64().unwrap_or(f64::NAN),
+                    if proof {
+                        "; proven in f64 by the dual witness"
+                    } else {
+                        ""
+                    }
+                )
+            })
+            .collect();
+        format!(
+            "{head} The bank's switched loop is NOT certified over the operating range: with the premise- and output-mismatch channels, {} of {} modes have no common quadratic Lyapunov function over their vertices (the LMI is infeasible; where the dual witness clears its f64 rounding bound that is proven independently of the solver) — {} (METHOD.md §10c).{} The dwell time the logic enforces, {dwell:.2} s, is the Hespanha–Morse bound of the nominal switched loop (mismatch channels left out), not a certificate over the range.",
+            failed.len(),
+            modes.len(),
+            failed.join("; "),
+            if all_hurwitz {
+                " Every vertex and every frozen membership of the grid is Hurwitz: what fails is one quadratic function for all of them at once."
+            } else {
+                ""
+            }
+        )
+    };
     (paragraphs, scope)
 }

@@ -32,6 +32,25 @@ fn the_vehicle_bank_is_certified_blind_and_isolates_the_nominal_gyro_fault() {
     }
     assert!(esc.bank.isolable, "{:?}", esc.bank.isolability_notes);
     assert!(esc.dwell.dwell.is_finite() && esc.dwell.dwell >= 0.0);
+    // the dwell time enforced is the certified one exactly when every mode is certified over
+    // the operating range (METHOD.md §10c), else the nominal one, and the failures are named
+    let sw = esc.switching.as_ref().expect("switching certificate");
+    assert_eq!(sw.modes.len(), 4);
+    assert_eq!(esc.dwell_certified, sw.certified);
+    if sw.certified {
+        assert_eq!(esc.dwell.dwell, sw.dwell.as_ref().unwrap().dwell);
+    } else {
+        assert_eq!(esc.dwell.dwell, esc.nominal_dwell.as_ref().unwrap().dwell);
+        assert!(sw.dwell.is_none());
+    }
+    for (m, note) in sw.modes.iter().filter(|m| !m.verified).zip(&sw.notes) {
+        assert!(note.starts_with(&format!("mode {} ", m.mode + 1)), "{note}");
+        eprintln!("{note}");
+    }
+    assert_eq!(
+        sw.notes.len(),
+        sw.modes.iter().filter(|m| !m.verified).count()
+    );
     eprintln!(
         "thresholds {:?}, peaks {:?}, dwell {:.3} s (μ {:.3}, λ {:.3}), isolable bias {:?}",
         esc.thresholds,
@@ -129,6 +148,195 @@ fn the_report_names_the_hypotheses_and_says_the_switched_loop_is_not_certified()
     );
     assert!(
         scope.contains("not certified") && scope.contains("3.50 s"),
+        "{scope}"
+    );
+}
+
+#[path = "../../sim/tests/common/switched.rs"]
+#[allow(dead_code)]
+mod switched;
+
+/// A constant premise: the weights are frozen at those of ξ.
+struct Frozen(f64);
+impl tsmodel::PremiseMap for Frozen {
+    fn premise(&self, _x: &[f64], _u: &[f64]) -> f64 {
+        self.0
+    }
+}
+
+/// The switched loop's vertex model (METHOD.md §10c, `synth::bank::switched_mode_matrix`) is
+/// the runtime bank's loop on the vehicle-esc design: the runtime `ObserverBank` with the four
+/// observers' x̂-form (rule-dependent accelerometer), frozen weights, the plant at each
+/// uncertainty vertex (its own accelerometer row), `u = K C_g x̂_h` in every mode — the same
+/// vector field and the same trajectory to 1e-9.
+#[test]
+fn the_vehicle_switched_vertex_model_is_the_runtime_loop() {
+    use nalgebra::{DMatrix, DVector};
+    use sim::bank::{BankMember, LogicParams, MemberOutputs, ObserverBank};
+    use synth::bank::{design_bank, BankOptions, SwitchedLoop};
+    let case = Case::load(Some("vehicle-esc")).unwrap();
+    let section = case.bank.clone().unwrap();
+    let outcome = pipeline::design::run_design(&case).unwrap();
+    let (plant, _) = pipeline::esc::bank_plant(&case, &outcome.fit).unwrap();
+    let hyps: Vec<Vec<usize>> = section
+        .hypotheses
+        .iter()
+        .map(|h| h.iter().map(|s| s - 1).collect())
+        .collect();
+    let bank = design_bank(
+        &plant,
+        &hyps,
+        &BankOptions {
+            observer: case.observer.clone(),
+        },
+    )
+    .unwrap();
+    let gains: Vec<DMatrix<f64>> = outcome
+        .design
+        .controller
+        .k
+        .iter()
+        .map(|k| k * &outcome.design.plant.c)
+        .collect();
+    let rules = &outcome.fit.ts.fitted.rules;
+    // a premise where both rules weigh at least 0.2
+    let mut w = vec![0.0; rules.rules()];
+    let xi = (0..400)
+        .map(|i| i as f64 * 5e-4)
+        .find(|&xi| {
+            rules.weights_into(xi, &mut w).unwrap();
+            w.iter().all(|&v| v >= 0.2)
+        })
+        .expect("a premise with both rules active");
+    rules.weights_into(xi, &mut w).unwrap();
+    let wv = DVector::from_column_slice(&w);
+    let pw = vec![&wv * wv.transpose(); bank.hypotheses.len()];
+    let members: Vec<BankMember<'_>> = bank
+        .hypotheses
+        .iter()
+        .map(|h| BankMember {
+            sensors: &h.sensors,
+            t: &h.observer.t,
+            m: &h.observer.m,
+            b_bar: &h.observer.b_bar,
+            n: &h.observer.n,
+            h: &h.observer.h,
+            u: &h.u,
+        })
+        .collect();
+    let outs: Vec<MemberOutputs<'_>> = bank
+        .hypotheses
+        .iter()
+        .map(|h| {
+            let ro = h.observer.rule_outputs.as_ref().unwrap();
+            MemberOutputs {
+                a_tilde: &ro.a_tilde,
+                k: &h.observer.k,
+                k_df: &ro.k_df,
+                c: &ro.c_tilde,
+                d: &ro.d_tilde,
+            }
+        })
+        .collect();
+    let params = LogicParams {
+        thresholds: vec![1e9; 4],
+        slopes: Vec::new(),
+        excitation: None,
+        variance_thresholds: Vec::new(),
+        confirm: 0.0,
+        release: 0.7,
+        debounce: 0.05,
+        dwell: 0.0,
+        filter_tau: 0.05,
+        warmup: 1.0,
+    };
+    let runtime = ObserverBank::new(&members, &plant.c, rules, 1, params)
+        .unwrap()
+        .with_rule_outputs(&outs)
+        .unwrap();
+    let o = plant.outputs.as_ref().unwrap();
+    let total = 2 + bank
+        .hypotheses
+        .iter()
+        .map(|h| h.observer.t.nrows())
+        .sum::<usize>();
+    let x0 = DVector::from_fn(total, |i, _| 0.05 * ((i as f64 + 1.0) * 0.77).sin());
+    let mut worst = (0.0f64, 0.0f64);
+    for v in 0..plant.vertices.len() {
+        let s = switched::Setup {
+            lp: SwitchedLoop {
+                plant: &plant,
+                bank: &bank,
+                gains: &gains,
+            },
+            bank: runtime.clone(),
+            t_ibar: bank
+                .hypotheses
+                .iter()
+                .map(|h| &h.observer.t * &h.observer.i_bar)
+                .collect(),
+            h: bank.hypotheses.iter().map(|h| &h.observer.h).collect(),
+            gain: gains[0].clone(),
+            plant: switched::VertexPlant {
+                a: plant.vertices[v].a.clone(),
+                b: plant.vertices[v].b.clone(),
+                c: o.vertex_c[v].clone(),
+                d: o.vertex_d[v].clone(),
+            },
+        };
+        for mode in 0..bank.hypotheses.len() {
+            let (field, traj) = switched::compare(&s, &Frozen(xi), mode, v, &pw, &x0, (2e-3, 100));
+            assert!(
+                field < 1e-9 && traj < 1e-9,
+                "vertex {v}, mode {mode}: vector field {field:.2e}, trajectory {traj:.2e}"
+            );
+            worst = (worst.0.max(field), worst.1.max(traj));
+        }
+    }
+    eprintln!(
+        "ξ = {xi}, weights {w:?}: worst relative difference field {:.2e}, trajectory {:.2e}",
+        worst.0, worst.1
+    );
+}
+
+#[test]
+fn the_report_says_which_modes_of_the_switched_loop_fail_or_that_it_is_certified() {
+    let case = pipeline::case::Case::load(Some("vehicle-esc")).unwrap();
+    let base = |certified: bool| {
+        serde_json::json!({
+            "thresholds": [0.13, 0.092, 0.092, 0.14],
+            "dwell_s": 3.25,
+            "dwell_certified": certified,
+            "isolable_bias": [0.176, 0.176, 0.148],
+            "accelerometer_scale_m_s": 20.0,
+            "switching": {
+                "certified": certified,
+                "modes": [
+                    { "mode": 1, "verified": certified, "worst_lyapunov_eigenvalue": 350.8,
+                      "worst_vertex_real_part": -0.314 },
+                    { "mode": 2, "verified": true, "worst_lyapunov_eigenvalue": -0.01,
+                      "worst_vertex_real_part": -0.3 }
+                ],
+                "certified_dwell": if certified {
+                    serde_json::json!({ "dwell_s": 3.25, "mu": 2.5, "decay": 0.29 })
+                } else {
+                    serde_json::Value::Null
+                },
+            },
+        })
+    };
+    let (_, scope) = pipeline::esc::report_paragraphs(&case, &base(false));
+    assert!(
+        scope.contains("NOT certified over the operating range")
+            && scope.contains("1 of 2 modes")
+            && scope.contains("mode 1 (best P: λ_max(He(P A)) = 3.508e2")
+            && scope.contains("3.25 s")
+            && scope.contains("nominal"),
+        "{scope}"
+    );
+    let (_, scope) = pipeline::esc::report_paragraphs(&case, &base(true));
+    assert!(
+        scope.contains("is certified over the operating range") && scope.contains("μ = 2.500"),
         "{scope}"
     );
 }

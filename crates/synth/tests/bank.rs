@@ -183,3 +183,79 @@ fn a_two_rule_plant_with_vertices_gets_a_blind_isolating_bank() {
         assert!((decay_rate(&h.lyapunov.p, &tm).unwrap() - h.lyapunov.decay).abs() < 1e-12);
     }
 }
+
+/// Without any mismatch (one rule, the plant's only vertex is the nominal model, common C) the
+/// switched loop of METHOD.md §10c reduces to the nominal one of §10a: mode h is
+/// `ẋ = (A + B F) x − B F e_h,x`, `ė_k = T_k M_k e_k`, block-triangular. Built here by hand
+/// and compared with `switched_mode_matrix`; then with an uncertainty vertex the error rows
+/// gain exactly the coupling `T_k Ī (ΔA + ΔB F)` of (E10c).
+#[test]
+fn the_switched_loop_without_mismatch_is_the_nominal_one_and_a_vertex_adds_its_coupling() {
+    use synth::bank::{certify_switched, switched_mode_matrix, SwitchedLoop};
+    use synth::descriptor::{block_diag, PlantVertex};
+    let plant = plant();
+    let bank = design_bank(&plant, &hypotheses(), &BankOptions::default()).unwrap();
+    let f = DMatrix::from_row_slice(1, 2, &[-0.5, -0.5]);
+    let gains = vec![f.clone()];
+    let lp = SwitchedLoop {
+        plant: &plant,
+        bank: &bank,
+        gains: &gains,
+    };
+    let w = vec![DMatrix::from_element(1, 1, 1.0); 4];
+    let (a, b) = (&plant.a[0], &plant.b[0]);
+    let mut errs = DMatrix::zeros(0, 0);
+    for h in &bank.hypotheses {
+        errs = block_diag(&errs, &(&h.observer.t * &h.observer.m[0]));
+    }
+    let mut off = 2;
+    for (mode, h) in bank.hypotheses.iter().enumerate() {
+        let mut hand = block_diag(&(a + b * &f), &errs);
+        let mut t = hand.view_mut((0, off), (2, 2));
+        t -= b * &f;
+        off += h.observer.t.nrows();
+        let built = switched_mode_matrix(&lp, mode, 0, 0, &w).unwrap();
+        assert!((&built - &hand).amax() < 1e-12, "mode {mode}");
+    }
+    // a second vertex with A scaled by 1.2: the error rows gain T_k Ī ΔA in the x columns
+    let mut pv = plant.clone();
+    let a2 = a * 1.2;
+    pv.vertices.push(PlantVertex {
+        rule: 0,
+        a: a2.clone(),
+        b: b.clone(),
+    });
+    let lp2 = SwitchedLoop {
+        plant: &pv,
+        bank: &bank,
+        gains: &gains,
+    };
+    let m0 = switched_mode_matrix(&lp2, 0, 0, 0, &w).unwrap();
+    let m1 = switched_mode_matrix(&lp2, 0, 1, 0, &w).unwrap();
+    let diff = &m1 - &m0;
+    let mut off = 2;
+    for h in &bank.hypotheses {
+        let ne = h.observer.t.nrows();
+        let want = &h.observer.t * &h.observer.i_bar * (&a2 - a);
+        assert!((diff.view((off, 0), (ne, 2)) - &want).amax() < 1e-12);
+        off += ne;
+    }
+    assert!((diff.view((0, 0), (2, 2)) - (&a2 - a)).amax() < 1e-12);
+    // and the certificate of the mismatch-free loop: every mode verified, a dwell time
+    let sw = certify_switched(&lp).unwrap();
+    assert!(sw.certified, "{:?}", sw.notes);
+    let d = sw.dwell.unwrap();
+    assert!(d.mu >= 1.0 && d.decay > 0.0 && d.dwell.is_finite());
+    for m in &sw.modes {
+        // independent f64 re-check of the reported decay over every vertex
+        let verts = synth::bank::switched_mode_vertices(&lp, m.mode).unwrap();
+        let mats: Vec<DMatrix<f64>> = verts.into_iter().map(|v| v.a).collect();
+        let dr = decay_rate(&m.p, &mats).unwrap();
+        assert!((dr - m.decay).abs() < 1e-9 * dr.abs().max(1.0));
+        assert!(m.grid_decay >= m.decay - 1e-9);
+    }
+    eprintln!(
+        "mismatch-free switched loop: μ = {:.3}, λ = {:.3}, τ = {:.3} s",
+        d.mu, d.decay, d.dwell
+    );
+}
