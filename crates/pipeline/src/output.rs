@@ -8,7 +8,9 @@ use crate::design::DesignOutcome;
 use crate::fit::{tyre_figure, FitOutcome};
 use crate::run::RunReport;
 use crate::simulate::{self, SimOutcome};
-use crate::ts_case::{self, TsCampaignResult, TsDesignOutcome, TsRunReport, TsSimOutcome};
+use crate::ts_case::{
+    self, TsCampaignResult, TsDesignOutcome, TsReplay, TsRunReport, TsSimOutcome,
+};
 use crate::Error;
 use report::{Figure, Overwrite};
 use serde::Serialize;
@@ -139,6 +141,25 @@ pub fn write_replay(
         .collect();
     value["parameters"] = serde_json::Value::Object(named);
     let text = to_json(&value)?;
+    write(&dir.join("replay.json"), text.as_bytes())?;
+    Ok(text)
+}
+
+/// A replayed `[ts]` campaign run: one CSV per law, the states figure and replay.json (the
+/// record, the seed, the case).
+///
+/// # Errors
+/// As [`write()`] and [`figure`].
+pub fn write_ts_replay(
+    dir: &Path,
+    r: &TsReplay,
+    section: &crate::case::ts::TsSection,
+) -> Result<String, Error> {
+    for (name, trace) in &r.traces {
+        write(&dir.join(format!("{name}.csv")), trace.to_csv().as_bytes())?;
+    }
+    figure(&ts_case::replay_figure(r, section), dir)?;
+    let text = to_json(r)?;
     write(&dir.join("replay.json"), text.as_bytes())?;
     Ok(text)
 }

@@ -622,110 +622,9 @@ pub fn run_ts_campaign(
     progress: &dyn Progress,
 ) -> Result<TsCampaignResult, Error> {
     use rayon::prelude::*;
-    let mut settings = front.section.campaign.clone().unwrap_or_default();
-    settings.runs = runs.unwrap_or(settings.runs);
-    settings.seed = seed.unwrap_or(settings.seed);
-    let mut check = front.section.clone();
-    check.campaign = Some(settings.clone());
-    check.validate_campaign(&format!("case '{}'", case.name))?;
-    let base = case.scenario();
-    compile(case, &front.model, &base)?;
-    let sample = (base.duration / 500.0).max(base.step);
-    let integrator = Integrator::Dp45 {
-        rtol: 1e-6,
-        atol: 1e-8,
-        sample,
-    };
-    let [lo, hi] = front.section.premise.domain;
-    let cols = state_columns(&front.section);
+    let settings = campaign_settings(case, front, runs, seed)?;
     let t0 = std::time::Instant::now();
     progress.campaign_start(settings.runs);
-    let one = |index: usize| -> Result<TsCampaignRecord, Error> {
-        let mut rng = rand::rngs::StdRng::seed_from_u64(sim::random::splitmix64(
-            settings.seed ^ sim::random::mix64(index as u64 + 1),
-        ));
-        let rho = settings.perturbation;
-        let mut max_eps = 0.0f64;
-        let mut perturb = |m: &DMatrix<f64>| {
-            m.map(|v| {
-                let e = if rho > 0.0 {
-                    rng.random_range(-rho..rho)
-                } else {
-                    0.0
-                };
-                max_eps = max_eps.max(e.abs());
-                v * (1.0 + e)
-            })
-        };
-        // the equations' parameters, or the T–S matrices, are perturbed
-        let equations = front.equations.as_ref().map(|eq| {
-            let mut eq = eq.clone();
-            if !eq.parameters.is_empty() {
-                let p = DMatrix::from_column_slice(eq.parameters.len(), 1, &eq.parameters);
-                eq.parameters = perturb(&p).as_slice().to_vec();
-            }
-            eq
-        });
-        let mut plant = front.model.clone();
-        if equations.is_none() {
-            plant.a = plant.a.iter().map(&mut perturb).collect();
-            plant.b = plant.b.iter().map(&mut perturb).collect();
-        }
-        let [slo, shi] = settings.x0_scale;
-        let scale = if shi > slo {
-            rng.random_range(slo..shi)
-        } else {
-            slo
-        };
-        let mut scenario = base.clone();
-        scenario.x0.iter_mut().for_each(|v| *v *= scale);
-        let x0_max = max_abs(&scenario.x0);
-        let compiled = compile(case, &front.model, &scenario)?;
-        let mut record = TsCampaignRecord {
-            index,
-            max_perturbation: max_eps,
-            x0_scale: scale,
-            pass: BTreeMap::new(),
-            final_ratio: BTreeMap::new(),
-            leaves_domain: BTreeMap::new(),
-        };
-        for law in CAMPAIGN_LAWS {
-            let result = match &equations {
-                Some(eq) => one_loop(design, front, eq, &compiled, law, integrator),
-                None => {
-                    let ts = TsPlant {
-                        model: &plant,
-                        premise: &front.premise,
-                    };
-                    one_loop(design, front, &ts, &compiled, law, integrator)
-                }
-            };
-            let (ratio, leaves) = match result {
-                Ok(trace) => {
-                    let last = cols
-                        .iter()
-                        .map(|c| trace.column(c).last().copied().unwrap_or(f64::NAN).abs())
-                        .fold(0.0, f64::max);
-                    let states: Vec<Vec<f64>> = cols.iter().map(|c| trace.column(c)).collect();
-                    let leaves = trace
-                        .column("premise true")
-                        .iter()
-                        .any(|v| !(lo..=hi).contains(v))
-                        || leaves_region(&front.section, &states);
-                    let ratio = if x0_max > 0.0 { last / x0_max } else { last };
-                    (ratio, leaves)
-                }
-                Err(_) => (f64::INFINITY, true),
-            };
-            record
-                .pass
-                .insert(law.into(), !leaves && ratio <= settings.settle);
-            record.final_ratio.insert(law.into(), ratio);
-            record.leaves_domain.insert(law.into(), leaves);
-        }
-        progress.campaign_run_done();
-        Ok(record)
-    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -733,8 +632,12 @@ pub fn run_ts_campaign(
     let records: Vec<TsCampaignRecord> = pool.install(|| {
         (0..settings.runs)
             .into_par_iter()
-            .map(one)
-            .collect::<Result<_, _>>()
+            .map(|index| {
+                let (record, _) = campaign_run(case, design, front, &settings, index)?;
+                progress.campaign_run_done();
+                Ok(record)
+            })
+            .collect::<Result<_, Error>>()
     })?;
     progress.campaign_end();
     let pass_rate = CAMPAIGN_LAWS
@@ -750,6 +653,201 @@ pub fn run_ts_campaign(
         records,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// A replayed run of a `[ts]` campaign ([`replay_ts_run`]).
+#[derive(Clone, Debug, Serialize)]
+pub struct TsReplay {
+    /// The case's name.
+    pub case: String,
+    /// The campaign seed the run was drawn with.
+    pub seed: u64,
+    /// The run's record: equal to the campaign's row for this index and seed.
+    pub record: TsCampaignRecord,
+    /// Per law in [`CAMPAIGN_LAWS`] order, its trace (a law whose simulation failed has none).
+    #[serde(skip)]
+    pub traces: Vec<(String, Trace)>,
+}
+
+/// Replays run `index` of the case's `[ts]` campaign with `seed` (default the case's): the same
+/// perturbed plant, x0 and laws as that run of [`run_ts_campaign`] (runs are seeded by
+/// (seed, index) alone, so neither the run count nor the threads matter), now with the traces.
+///
+/// # Errors
+/// As [`run_ts_campaign`].
+pub fn replay_ts_run(
+    case: &Case,
+    design: &DesignFile,
+    front: &TsFrontEnd,
+    index: usize,
+    seed: Option<u64>,
+) -> Result<TsReplay, Error> {
+    let settings = campaign_settings(case, front, None, seed)?;
+    let (record, traces) = campaign_run(case, design, front, &settings, index)?;
+    Ok(TsReplay {
+        case: case.name.clone(),
+        seed: settings.seed,
+        record,
+        traces,
+    })
+}
+
+/// The case's `[ts.campaign]` with the runs and seed in force, validated, and the base scenario
+/// checked against the model.
+fn campaign_settings(
+    case: &Case,
+    front: &TsFrontEnd,
+    runs: Option<usize>,
+    seed: Option<u64>,
+) -> Result<TsCampaign, Error> {
+    let mut settings = front.section.campaign.clone().unwrap_or_default();
+    settings.runs = runs.unwrap_or(settings.runs);
+    settings.seed = seed.unwrap_or(settings.seed);
+    let mut check = front.section.clone();
+    check.campaign = Some(settings.clone());
+    check.validate_campaign(&format!("case '{}'", case.name))?;
+    compile(case, &front.model, &case.scenario())?;
+    Ok(settings)
+}
+
+/// Run `index` of a `[ts]` campaign: its record and the trace of every law that simulated.
+fn campaign_run(
+    case: &Case,
+    design: &DesignFile,
+    front: &TsFrontEnd,
+    settings: &TsCampaign,
+    index: usize,
+) -> Result<(TsCampaignRecord, Vec<(String, Trace)>), Error> {
+    let base = case.scenario();
+    let sample = (base.duration / 500.0).max(base.step);
+    let integrator = Integrator::Dp45 {
+        rtol: 1e-6,
+        atol: 1e-8,
+        sample,
+    };
+    let [lo, hi] = front.section.premise.domain;
+    let cols = state_columns(&front.section);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(sim::random::splitmix64(
+        settings.seed ^ sim::random::mix64(index as u64 + 1),
+    ));
+    let rho = settings.perturbation;
+    let mut max_eps = 0.0f64;
+    let mut perturb = |m: &DMatrix<f64>| {
+        m.map(|v| {
+            let e = if rho > 0.0 {
+                rng.random_range(-rho..rho)
+            } else {
+                0.0
+            };
+            max_eps = max_eps.max(e.abs());
+            v * (1.0 + e)
+        })
+    };
+    // the equations' parameters, or the T–S matrices, are perturbed
+    let equations = front.equations.as_ref().map(|eq| {
+        let mut eq = eq.clone();
+        if !eq.parameters.is_empty() {
+            let p = DMatrix::from_column_slice(eq.parameters.len(), 1, &eq.parameters);
+            eq.parameters = perturb(&p).as_slice().to_vec();
+        }
+        eq
+    });
+    let mut plant = front.model.clone();
+    if equations.is_none() {
+        plant.a = plant.a.iter().map(&mut perturb).collect();
+        plant.b = plant.b.iter().map(&mut perturb).collect();
+    }
+    let [slo, shi] = settings.x0_scale;
+    let scale = if shi > slo {
+        rng.random_range(slo..shi)
+    } else {
+        slo
+    };
+    let mut scenario = base.clone();
+    scenario.x0.iter_mut().for_each(|v| *v *= scale);
+    let x0_max = max_abs(&scenario.x0);
+    let compiled = compile(case, &front.model, &scenario)?;
+    let mut record = TsCampaignRecord {
+        index,
+        max_perturbation: max_eps,
+        x0_scale: scale,
+        pass: BTreeMap::new(),
+        final_ratio: BTreeMap::new(),
+        leaves_domain: BTreeMap::new(),
+    };
+    let mut traces = Vec::with_capacity(CAMPAIGN_LAWS.len());
+    for law in CAMPAIGN_LAWS {
+        let result = match &equations {
+            Some(eq) => one_loop(design, front, eq, &compiled, law, integrator),
+            None => {
+                let ts = TsPlant {
+                    model: &plant,
+                    premise: &front.premise,
+                };
+                one_loop(design, front, &ts, &compiled, law, integrator)
+            }
+        };
+        let (ratio, leaves) = match result {
+            Ok(trace) => {
+                let last = cols
+                    .iter()
+                    .map(|c| trace.column(c).last().copied().unwrap_or(f64::NAN).abs())
+                    .fold(0.0, f64::max);
+                let states: Vec<Vec<f64>> = cols.iter().map(|c| trace.column(c)).collect();
+                let leaves = trace
+                    .column("premise true")
+                    .iter()
+                    .any(|v| !(lo..=hi).contains(v))
+                    || leaves_region(&front.section, &states);
+                let ratio = if x0_max > 0.0 { last / x0_max } else { last };
+                traces.push((law.to_string(), trace));
+                (ratio, leaves)
+            }
+            Err(_) => (f64::INFINITY, true),
+        };
+        record
+            .pass
+            .insert(law.into(), !leaves && ratio <= settings.settle);
+        record.final_ratio.insert(law.into(), ratio);
+        record.leaves_domain.insert(law.into(), leaves);
+    }
+    Ok((record, traces))
+}
+
+/// The figure of a replayed `[ts]` campaign run: each state over time, one curve per law
+/// (the fault-free FTC run dashed).
+pub fn replay_figure(r: &TsReplay, section: &TsSection) -> Figure {
+    let panels = section
+        .states
+        .iter()
+        .map(|st| {
+            let c = st.column();
+            panel(
+                &st.name,
+                &c,
+                r.traces
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (law, t))| {
+                        // dashed: the fault-free FTC run often lies on the faulty one
+                        let style = if law == "ftc_faultfree" {
+                            LineStyle::dashed(k)
+                        } else {
+                            LineStyle::solid(k)
+                        };
+                        series(t, &c, law, style)
+                    })
+                    .collect(),
+            )
+        })
+        .collect::<Vec<_>>();
+    Figure {
+        name: "replay".into(),
+        columns: panels.len().clamp(1, 3),
+        width: 600 * panels.len().clamp(1, 3) as u32,
+        height: 450 * panels.len().div_ceil(3).max(1) as u32,
+        panels,
+    }
 }
 
 /// runs.csv of a `[ts]` campaign: one row per run.

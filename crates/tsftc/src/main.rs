@@ -686,10 +686,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         } => {
             let case = load_case(case.as_deref())?;
             if case.ts.is_some() {
-                return Err(Error::Input(format!(
-                    "case '{}': --replay is for the vehicle's campaign; a [ts] campaign's runs are in its runs.csv",
-                    case.name
-                )));
+                return ts_replay(&case, index, seed, out, json, overwrite);
             }
             let seed = seed.unwrap_or(case.campaign.seed);
             let (record, traces) = campaign::replay(&case, index, seed)?;
@@ -894,6 +891,43 @@ fn ts_campaign(
         dir.display()
     );
     println!("pass: {}", ts_case::pass_rate_line(&c));
+    Ok(())
+}
+
+/// `tsftc simulate --replay N` on a `[ts]` case: run N of its campaign again, with traces.
+fn ts_replay(
+    case: &case::Case,
+    index: usize,
+    seed: Option<u64>,
+    out: Option<PathBuf>,
+    json: bool,
+    overwrite: report::Overwrite,
+) -> Result<(), Error> {
+    let front = ts_case::front_end(case)?;
+    let d = ts_case::run_ts_design(case)?;
+    let r = ts_case::replay_ts_run(case, &d.design, &front, index, seed)?;
+    let dir = output::out_dir(out, &format!("{}/replay-{index}", case.name), overwrite)?;
+    let text = output::write_ts_replay(&dir, &r, &front.section)?;
+    if json {
+        println!("{text}");
+    } else {
+        let passes: Vec<String> = ts_case::CAMPAIGN_LAWS
+            .iter()
+            .map(|law| {
+                format!(
+                    "{law} {} (final ratio {:.3e})",
+                    if r.record.pass[*law] { "pass" } else { "FAIL" },
+                    r.record.final_ratio[*law]
+                )
+            })
+            .collect();
+        println!(
+            "replayed run {index} (seed {}) into {}: {}",
+            r.seed,
+            dir.display(),
+            passes.join(", ")
+        );
+    }
     Ok(())
 }
 
