@@ -295,7 +295,13 @@ where
 {
     let structure = analyse(&plant);
     let t0 = Instant::now();
-    let observer = design_observer(&plant, &case.observer)?;
+    // a measured premise (checked when the case was read) restricts the observer's LMIs to
+    // the matched pairs, as it does the certificate's (METHOD.md §6a)
+    let options = synth::observer::ObserverOptions {
+        premise_measured: measured_premise.is_some(),
+        ..case.observer.clone()
+    };
+    let observer = design_observer(&plant, &options)?;
     timings.observer_s = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
     let (controller, performance) = controller(&plant)?;

@@ -52,6 +52,13 @@ pub struct ObserverOptions {
     pub weight_lambda: f64,
     /// Strict-LMI margin.
     pub margin: f64,
+    /// The observer schedules on a premise that fault-free sensors measure (METHOD.md §6a):
+    /// its rule weights are the plant's, so of the pairs (plant vertex v, observer rule j) only
+    /// j = rule(v) occur, and the mismatch channel carries `A_v − A_rule(v)` alone (zero when
+    /// every vertex is its rule's model). Set by the pipeline from a checked measured premise,
+    /// never read from a file: a wrong `true` would certify pairs that do occur.
+    #[serde(skip)]
+    pub premise_measured: bool,
 }
 
 impl Default for ObserverOptions {
@@ -65,6 +72,7 @@ impl Default for ObserverOptions {
             // drives the estimate open loop); equal weights leave γ² numerically invisible.
             weight_lambda: 1e-3,
             margin: 1e-7,
+            premise_measured: false,
         }
     }
 }
@@ -295,8 +303,19 @@ fn add_hinf_lmis(
     } else {
         (0..r).map(|j| (j, j)).collect()
     };
+    if opts.premise_measured && outputs.is_some() {
+        return Err(SynthError::Invalid {
+            step: STEP.into(),
+            what: "a measured premise with rule-dependent outputs: a fixed reading of y does not measure the premise".into(),
+        });
+    }
     for (vi, v) in plant.vertices.iter().enumerate() {
         for (q, &(j, l)) in modes.iter().enumerate() {
+            // a measured premise: the observer's weights are the plant's, so the loop at any
+            // weights is the combination of the matched pairs alone (METHOD.md §6a)
+            if opts.premise_measured && j != v.rule {
+                continue;
+            }
             let da = &v.a - &plant.a[j];
             let db = &v.b - &plant.b[j];
             let top = ptm[q].he().and_then(|h| h.add(&id_e)).map_err(&e)?;
@@ -454,7 +473,8 @@ fn check_options(opts: &ObserverOptions) -> Result<(), SynthError> {
     Ok(())
 }
 
-/// Designs an observer (METHOD.md §3) for every pair (plant vertex, observer rule).
+/// Designs an observer (METHOD.md §3) for every pair (plant vertex, observer rule); with
+/// [`ObserverOptions::premise_measured`] for the matched pairs only (§6a).
 pub fn design_observer(
     plant: &Plant,
     opts: &ObserverOptions,
