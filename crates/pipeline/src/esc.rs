@@ -432,6 +432,9 @@ pub fn trace_columns(k: usize) -> Vec<String> {
     c.push("excitation (rad/s)".into());
     c.push("decision".into());
     c.push("detected".into());
+    // the variance test's spreads σ_k and every alarm a_k (mean or variance test, hysteresis)
+    c.extend((0..k).map(|j| format!("sigma{}", j + 1)));
+    c.extend((0..k).map(|j| format!("alarm{}", j + 1)));
     c
 }
 
@@ -624,6 +627,12 @@ fn run_loop(
             data.push(bank.excitation());
             data.push(dec as f64);
             data.push(if bank.detected() { 1.0 } else { 0.0 });
+            for k in 0..kk {
+                data.push(bank.spread(k));
+            }
+            for k in 0..kk {
+                data.push(if bank.alarm(k) { 1.0 } else { 0.0 });
+            }
         }
         out.r.push(x[1]);
         out.beta_max = out.beta_max.max(x[0].abs());
@@ -1215,6 +1224,17 @@ pub fn timeline_figure(name: &str, trace: &Trace, esc: &EscDesign) -> report::Fi
             )
         })
         .collect();
+    // the variance test: each spread over its own threshold, dashed in its hypothesis' colour
+    for (k, nu) in esc.variance_thresholds.iter().enumerate() {
+        residuals.push(s(
+            &format!("σ{} / ν{}", k + 1, k + 1),
+            every(trace.column(&format!("sigma{}", k + 1)))
+                .into_iter()
+                .map(|v| v / nu)
+                .collect(),
+            LineStyle::dashed(k),
+        ));
+    }
     residuals.push(s("threshold", vec![1.0; t.len()], LineStyle::dashed(7)));
     residuals.push(s(
         "release",
@@ -1245,9 +1265,13 @@ pub fn timeline_figure(name: &str, trace: &Trace, esc: &EscDesign) -> report::Fi
                     ),
                 ],
             ),
-            panel("residuals over thresholds", "ρ_k / τ_k", residuals),
             panel(
-                "decision (0 no fault, k: hypothesis k+1) and detection",
+                "residuals over thresholds",
+                "ρ_k / τ_k (solid), σ_k / ν_k (dashed)",
+                residuals,
+            ),
+            panel(
+                "decision (0 no fault, k: hypothesis k+1), detection and alarms",
                 "hypothesis",
                 vec![
                     s(
@@ -1259,6 +1283,18 @@ pub fn timeline_figure(name: &str, trace: &Trace, esc: &EscDesign) -> report::Fi
                         "detected",
                         every(trace.column("detected")),
                         LineStyle::dashed(3),
+                    ),
+                    s(
+                        "alarms raised (mean or variance test)",
+                        {
+                            let cols: Vec<Vec<f64>> = (0..esc.bank.hypotheses.len())
+                                .map(|k| every(trace.column(&format!("alarm{}", k + 1))))
+                                .collect();
+                            (0..t.len())
+                                .map(|i| cols.iter().map(|c| c[i]).sum())
+                                .collect()
+                        },
+                        LineStyle::dashed(5),
                     ),
                 ],
             ),
