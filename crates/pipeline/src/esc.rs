@@ -82,6 +82,9 @@ pub struct EscDesign {
     /// (METHOD.md §10c).
     #[serde(default)]
     pub switching: Option<SwitchedCertificate>,
+    /// Why the switched loop's certificate could not be attempted (then `switching` is None).
+    #[serde(default)]
+    pub switching_error: Option<String>,
     /// `dwell` is the certified dwell time (`switching.certified`).
     #[serde(default)]
     pub dwell_certified: bool,
@@ -284,14 +287,22 @@ pub fn design_esc(
         .iter()
         .map(|k| k * &design.plant.c)
         .collect();
-    let switching = certify_switched(&SwitchedLoop {
+    // a certificate that cannot be attempted (too many vertices, a failed eigen-solve) is
+    // reported as not certified with its reason; the design goes on with the nominal dwell
+    let (switching, switching_error) = match certify_switched(&SwitchedLoop {
         plant: &plant,
         bank: &bank,
         gains: &gains,
-    })?;
-    let (dwell, dwell_certified) = match &switching.dwell {
-        Some(d) if switching.certified => (d.clone(), true),
-        _ => (nominal.clone(), false),
+    }) {
+        Ok(sw) => (Some(sw), None),
+        Err(e) => (None, Some(e.to_string())),
+    };
+    let (dwell, dwell_certified) = match switching
+        .as_ref()
+        .and_then(|sw| sw.dwell.as_ref().filter(|_| sw.certified))
+    {
+        Some(d) => (d.clone(), true),
+        None => (nominal.clone(), false),
     };
     let mut esc = EscDesign {
         accelerometer_scale: scale,
@@ -309,7 +320,8 @@ pub fn design_esc(
         calibration_runs: section.calibration_runs,
         dwell,
         nominal_dwell: Some(nominal),
-        switching: Some(switching),
+        switching,
+        switching_error,
         dwell_certified,
         isolable_bias: Vec::new(),
         filter_tau: section.filter_tau,
@@ -1323,7 +1335,10 @@ pub fn timeline_figure(name: &str, trace: &Trace, esc: &EscDesign) -> report::Fi
 /// certified dwell time (or null) and the one enforced.
 pub fn switching_json(esc: &EscDesign) -> serde_json::Value {
     let Some(sw) = &esc.switching else {
-        return serde_json::Value::Null;
+        return match &esc.switching_error {
+            Some(e) => serde_json::json!({ "certified": false, "error": e }),
+            None => serde_json::Value::Null,
+        };
     };
     let modes: Vec<serde_json::Value> = sw
         .modes
@@ -1553,8 +1568,12 @@ pub fn report_paragraphs(case: &Case, diagnosis: &serde_json::Value) -> (Vec<Str
             d["decay"].as_f64().unwrap_or(f64::NAN)
         )
     } else if modes.is_empty() {
+        let why = sw["error"]
+            .as_str()
+            .map(|e| format!(" (its certificate could not be attempted: {e})"))
+            .unwrap_or_default();
         format!(
-            "{head} The bank's switched loop is not certified: the dwell time the logic enforces, {dwell:.2} s, is the Hespanha–Morse bound of the nominal switched loop (mismatch channels left out), not a certificate over the operating range (METHOD.md §10b)."
+            "{head} The bank's switched loop is not certified{why}: the dwell time the logic enforces, {dwell:.2} s, is the Hespanha–Morse bound of the nominal switched loop (mismatch channels left out), not a certificate over the operating range (METHOD.md §10b)."
         )
     } else {
         let all_hurwitz = modes.iter().all(|m| {
@@ -1580,7 +1599,7 @@ pub fn report_paragraphs(case: &Case, diagnosis: &serde_json::Value) -> (Vec<Str
             })
             .collect();
         format!(
-            "{head} The bank's switched loop is NOT certified over the operating range: with the premise- and output-mismatch channels, {} of {} modes have no common quadratic Lyapunov function over their vertices (the LMI is infeasible; where the dual witness clears its f64 rounding bound that is proven independently of the solver) — {} (METHOD.md §10c).{} The dwell time the logic enforces, {dwell:.2} s, is the Hespanha–Morse bound of the nominal switched loop (mismatch channels left out), not a certificate over the range.",
+            "{head} The bank's switched loop is NOT certified over the operating range: with the premise- and output-mismatch channels, {} of {} modes have no common quadratic Lyapunov function over their vertex polytope (the plant's and each observer's weights taken independently; the LMI is infeasible; where the dual witness clears its f64 rounding bound that is proven independently of the solver) — {} (METHOD.md §10c).{} The dwell time the logic enforces, {dwell:.2} s, is the Hespanha–Morse bound of the nominal switched loop (mismatch channels left out), not a certificate over the range.",
             failed.len(),
             modes.len(),
             failed.join("; "),

@@ -728,7 +728,7 @@ fn campaign_run(
     let [lo, hi] = front.section.premise.domain;
     let cols = state_columns(&front.section);
     let mut rng = rand::rngs::StdRng::seed_from_u64(sim::random::splitmix64(
-        settings.seed ^ sim::random::mix64(index as u64 + 1),
+        settings.seed ^ sim::random::mix64((index as u64).wrapping_add(1)),
     ));
     let rho = settings.perturbation;
     let mut max_eps = 0.0f64;

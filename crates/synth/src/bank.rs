@@ -649,9 +649,15 @@ fn loop_members(lp: &SwitchedLoop<'_>) -> Result<Vec<LoopMember>, SynthError> {
                 )
             }
             (None, None) => {
+                // every term depends on the injection rule j alone; stored for every (j, l) so
+                // that the weights W = w wᵀ give Σ_l w_j w_l (term j) = w_j (term j), the
+                // runtime's combination (its vertices are then the E_jj, `vertex_pairs`)
                 let mut tm = vec![DMatrix::zeros(ne, ne); r * r];
                 for (j, mj) in o.m.iter().enumerate() {
-                    tm[j * r + j] = &o.t * mj;
+                    let tmj = &o.t * mj;
+                    for l in 0..r {
+                        tm[j * r + l] = tmj.clone();
+                    }
                 }
                 let nv = pl.vertices.len();
                 (
@@ -660,7 +666,9 @@ fn loop_members(lp: &SwitchedLoop<'_>) -> Result<Vec<LoopMember>, SynthError> {
                     vec![DMatrix::zeros(p, m); r],
                     vec![pl.c.clone(); nv],
                     vec![DMatrix::zeros(p, m); nv],
-                    (0..r).map(|j| (j, j)).collect(),
+                    (0..r)
+                        .flat_map(|j| (0..r).map(move |l| (j, l)))
+                        .collect::<Vec<_>>(),
                 )
             }
             _ => {
@@ -679,10 +687,18 @@ fn loop_members(lp: &SwitchedLoop<'_>) -> Result<Vec<LoopMember>, SynthError> {
             d,
             vc,
             vd,
+            // with rule-dependent outputs the hull of w wᵀ ([`pair_vertex`]); without, the terms
+            // depend on j alone and the E_jj suffice
             vertex_pairs: pairs
                 .iter()
                 .copied()
-                .filter(|(j, l)| j <= l)
+                .filter(|(j, l)| {
+                    if o.rule_outputs.is_some() {
+                        j <= l
+                    } else {
+                        j == l
+                    }
+                })
                 .collect::<Vec<(usize, usize)>>(),
             pairs,
         });
@@ -1123,7 +1139,7 @@ fn infeasibility_proof(vertices: &[DMatrix<f64>]) -> Option<InfeasibilityWitness
     // f64 error of S = Σ He(A_v X_v) and of its smallest eigenvalue (products and the
     // symmetric eigensolver, each ≲ n u ‖A‖ ‖X‖), and what the reconstructed X_v miss of being
     // PSD (X_v + e I is, which moves S by at most 2 e ‖A_v‖): with a safety factor of 4
-    let mut rounding = 0.0;
+    let (mut rounding, mut sum_terms) = (0.0, 0.0);
     for (x, a) in xs.iter().zip(vertices) {
         let xv = sol.value(x);
         let e = nalgebra::SymmetricEigen::new((&xv + xv.transpose()) * 0.5);
@@ -1133,10 +1149,14 @@ fn infeasibility_proof(vertices: &[DMatrix<f64>]) -> Option<InfeasibilityWitness
         let norm_a = a.norm();
         let neg = (-xp.clone().symmetric_eigenvalues().min()).max(0.0);
         rounding += 2.0 * norm_a * (4.0 * n as f64 * f64::EPSILON * xp.norm() + neg);
+        sum_terms += 2.0 * norm_a * xp.norm();
         let ax = a * &xp;
         ss += &ax + ax.transpose();
         sx += xp;
     }
+    // the sum over the N vertices cancels heavily (λ_min(S) ≪ each term): its rounding is up to
+    // (N + 2n) u Σ_v 2 ‖A_v‖ ‖X_v‖; and the eigensolver's, 4 n u ‖S‖
+    rounding += (vertices.len() + 2 * n) as f64 * f64::EPSILON * sum_terms;
     rounding += 4.0 * n as f64 * f64::EPSILON * ss.norm();
     let top = sx.symmetric_eigenvalues().max();
     (top > 0.0).then(|| {
@@ -1634,7 +1654,7 @@ pub fn certify_switched(lp: &SwitchedLoop<'_>) -> Result<SwitchedCertificate, Sy
                     g.t_to,
                     g.rate,
                     if g.rate > 0.0 {
-                        " (so no common quadratic Lyapunov function exists)"
+                        " (so no common quadratic Lyapunov function of these vertices exists)"
                     } else {
                         ""
                     }

@@ -113,6 +113,19 @@ pub fn closed_loop_vertices(data: &LoopData, law: Law) -> Result<Vec<Vertex>, Sy
             });
         }
     }
+    // with a measured premise a rule is certified only through its own vertices: a rule without
+    // one would be certified by nothing
+    if data.premise_measured {
+        if let Some(j) = (0..pl.r()).find(|&j| !pl.vertices.iter().any(|v| v.rule == j)) {
+            return Err(SynthError::Invalid {
+                step: "closed loop".into(),
+                what: format!(
+                    "a measured premise needs a plant vertex of every rule; rule {} has none",
+                    j + 1
+                ),
+            });
+        }
+    }
     let mut ell = DMatrix::zeros(s, ne);
     ell.view_mut((0, n), (s, s)).fill_with_identity();
     let mut out = Vec::new();

@@ -309,6 +309,17 @@ fn add_hinf_lmis(
             what: "a measured premise with rule-dependent outputs: a fixed reading of y does not measure the premise".into(),
         });
     }
+    if opts.premise_measured {
+        if let Some(j) = (0..r).find(|&j| !plant.vertices.iter().any(|v| v.rule == j)) {
+            return Err(SynthError::Invalid {
+                step: STEP.into(),
+                what: format!(
+                    "a measured premise needs a plant vertex of every rule; rule {} has none",
+                    j + 1
+                ),
+            });
+        }
+    }
     for (vi, v) in plant.vertices.iter().enumerate() {
         for (q, &(j, l)) in modes.iter().enumerate() {
             // a measured premise: the observer's weights are the plant's, so the loop at any

@@ -168,6 +168,35 @@ fn a_two_rule_plant_with_vertices_gets_a_blind_isolating_bank() {
     .unwrap();
     let bank = design_bank(&plant, &hypotheses(), &BankOptions::default()).unwrap();
     assert!(bank.isolable, "{:?}", bank.isolability_notes);
+    // Without rule-dependent outputs each observer's terms depend on its rule j alone, so the
+    // loop at the runtime's weights W = w wᵀ is Σ_j w_j (the loop at E_jj): linear in w, not
+    // in w_j² (METHOD.md §10c; a review found the grid weighting by w_j² here).
+    {
+        use synth::bank::{pair_vertex, switched_mode_matrix, SwitchedLoop};
+        let gains = vec![DMatrix::from_row_slice(1, 2, &[-0.4, -0.3])];
+        let lp = SwitchedLoop {
+            plant: &plant,
+            bank: &bank,
+            gains: &gains,
+        };
+        let kk = bank.hypotheses.len();
+        let w = nalgebra::DVector::from_column_slice(&[0.3, 0.7]);
+        let ww = vec![&w * w.transpose(); kk];
+        for mode in 0..kk {
+            for v in 0..plant.vertices.len() {
+                let at_w = switched_mode_matrix(&lp, mode, v, 0, &ww).unwrap();
+                let at = |j: usize| {
+                    switched_mode_matrix(&lp, mode, v, 0, &vec![pair_vertex(2, j, j); kk]).unwrap()
+                };
+                // every observer at the same w: the loop is affine in each observer's weights
+                let mix = at(0) * 0.3 + at(1) * 0.7;
+                assert!(
+                    (&at_w - &mix).amax() <= 1e-12 * mix.amax(),
+                    "mode {mode}, vertex {v}"
+                );
+            }
+        }
+    }
     for h in &bank.hypotheses {
         assert_eq!(h.observer.m.len(), 2);
         let scale = 1.0 + h.observer.n.iter().map(|n| n.amax()).fold(0.0, f64::max);

@@ -682,8 +682,15 @@ fn run(cli: Cli) -> Result<(), Error> {
             json,
             replay: Some(index),
             seed,
+            design,
             ..
         } => {
+            if let Some(path) = design {
+                return Err(Error::Input(format!(
+                    "--replay re-designs from the case, as the campaign did; --design {} is not used with it",
+                    path.display()
+                )));
+            }
             let case = load_case(case.as_deref())?;
             if case.ts.is_some() {
                 return ts_replay(&case, index, seed, out, json, overwrite);
