@@ -15,7 +15,7 @@ const MAX_ITERATIONS: u64 = 25;
 const SLOW: [(&str, &str, &str); 1] = [(
     "three-tank",
     ".observer.lmi",
-    "well posed (Solved, no back-off) but slow: its optimum γ² + 10⁻³λ² ≈ 4.5e-4 sits four \
+    "well posed (Solved, no back-off) but slow: its optimum γ² + 10⁻³λ² ≈ 2.8e-4 sits four \
      decades below the data's scale, and the observer LMI has no input-channel scaling yet",
 )];
 
