@@ -423,6 +423,47 @@ struct LoopOut {
     dt: f64,
 }
 
+/// The runtime's view of a designed bank (`sim::bank` holds plain matrices, no design types):
+/// per hypothesis its observer matrices, and its rule-dependent output maps (§3d).
+///
+/// # Errors
+/// [`Error::Failed`] when an observer lacks its rule-dependent outputs (the cluster's all have
+/// them).
+pub fn runtime_members(
+    bank: &BankDesign,
+) -> Result<(Vec<BankMember<'_>>, Vec<MemberOutputs<'_>>), Error> {
+    let members = bank
+        .hypotheses
+        .iter()
+        .map(|h| BankMember {
+            sensors: &h.sensors,
+            t: &h.observer.t,
+            m: &h.observer.m,
+            b_bar: &h.observer.b_bar,
+            n: &h.observer.n,
+            h: &h.observer.h,
+            u: &h.u,
+        })
+        .collect();
+    let outs = bank
+        .hypotheses
+        .iter()
+        .map(|h| {
+            let ro = h.observer.rule_outputs.as_ref().ok_or_else(|| {
+                Error::Failed("bank: an observer has no rule-dependent outputs".into())
+            })?;
+            Ok(MemberOutputs {
+                a_tilde: &ro.a_tilde,
+                k: &h.observer.k,
+                k_df: &ro.k_df,
+                c: &ro.c_tilde,
+                d: &ro.d_tilde,
+            })
+        })
+        .collect::<Result<_, Error>>()?;
+    Ok((members, outs))
+}
+
 /// Trace columns of a bank run.
 pub fn trace_columns(k: usize) -> Vec<String> {
     let mut c: Vec<String> = [
@@ -471,39 +512,7 @@ fn run_loop(
         .scenario
         .compile(2, 1, 1, 3)
         .map_err(|e| Error::Input(format!("bank run: {e}")))?;
-    let members: Vec<BankMember<'_>> = esc
-        .bank
-        .hypotheses
-        .iter()
-        .map(|h| BankMember {
-            sensors: &h.sensors,
-            t: &h.observer.t,
-            m: &h.observer.m,
-            b_bar: &h.observer.b_bar,
-            n: &h.observer.n,
-            h: &h.observer.h,
-            u: &h.u,
-        })
-        .collect();
-    let outs: Vec<MemberOutputs<'_>> = esc
-        .bank
-        .hypotheses
-        .iter()
-        .map(|h| {
-            let ro = h
-                .observer
-                .rule_outputs
-                .as_ref()
-                .expect("the cluster's observers have rule-dependent outputs");
-            MemberOutputs {
-                a_tilde: &ro.a_tilde,
-                k: &h.observer.k,
-                k_df: &ro.k_df,
-                c: &ro.c_tilde,
-                d: &ro.d_tilde,
-            }
-        })
-        .collect();
+    let (members, outs) = runtime_members(&esc.bank)?;
     let kk = members.len();
     let params = LogicParams {
         thresholds: esc

@@ -172,7 +172,7 @@ impl tsmodel::PremiseMap for Frozen {
 #[test]
 fn the_vehicle_switched_vertex_model_is_the_runtime_loop() {
     use nalgebra::{DMatrix, DVector};
-    use sim::bank::{BankMember, LogicParams, MemberOutputs, ObserverBank};
+    use sim::bank::{LogicParams, ObserverBank};
     use synth::bank::{design_bank, BankOptions, SwitchedLoop};
     let case = Case::load(Some("vehicle-esc")).unwrap();
     let section = case.bank.clone().unwrap();
@@ -211,33 +211,7 @@ fn the_vehicle_switched_vertex_model_is_the_runtime_loop() {
     rules.weights_into(xi, &mut w).unwrap();
     let wv = DVector::from_column_slice(&w);
     let pw = vec![&wv * wv.transpose(); bank.hypotheses.len()];
-    let members: Vec<BankMember<'_>> = bank
-        .hypotheses
-        .iter()
-        .map(|h| BankMember {
-            sensors: &h.sensors,
-            t: &h.observer.t,
-            m: &h.observer.m,
-            b_bar: &h.observer.b_bar,
-            n: &h.observer.n,
-            h: &h.observer.h,
-            u: &h.u,
-        })
-        .collect();
-    let outs: Vec<MemberOutputs<'_>> = bank
-        .hypotheses
-        .iter()
-        .map(|h| {
-            let ro = h.observer.rule_outputs.as_ref().unwrap();
-            MemberOutputs {
-                a_tilde: &ro.a_tilde,
-                k: &h.observer.k,
-                k_df: &ro.k_df,
-                c: &ro.c_tilde,
-                d: &ro.d_tilde,
-            }
-        })
-        .collect();
+    let (members, outs) = pipeline::esc::runtime_members(&bank).unwrap();
     let params = LogicParams {
         thresholds: vec![1e9; 4],
         slopes: Vec::new(),

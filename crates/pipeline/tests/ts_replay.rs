@@ -8,13 +8,13 @@ use pipeline::ts_case::{self, CAMPAIGN_LAWS};
 #[test]
 fn a_replayed_ts_run_is_the_campaigns_run_and_its_traces_give_its_record() {
     let case = Case::load(Some("pendulum-sector")).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let outcome = ts_case::run_ts_design(&case).unwrap();
+    let (d, front) = (&outcome, &outcome.front);
     let seed = 7;
     let c = ts_case::run_ts_campaign(
         &case,
         &d.design,
-        &front,
+        front,
         Some(6),
         Some(seed),
         2,
@@ -23,7 +23,7 @@ fn a_replayed_ts_run_is_the_campaigns_run_and_its_traces_give_its_record() {
     .unwrap();
     let settle = c.settings.settle;
     for index in [0usize, 5] {
-        let r = ts_case::replay_ts_run(&case, &d.design, &front, index, Some(seed)).unwrap();
+        let r = ts_case::replay_ts_run(&case, &d.design, front, index, Some(seed)).unwrap();
         let row = &c.records[index];
         assert_eq!(r.seed, seed);
         assert_eq!(
@@ -59,7 +59,7 @@ fn a_replayed_ts_run_is_the_campaigns_run_and_its_traces_give_its_record() {
         }
     }
     // a replay of the first run with the case's own seed is another run: the seed matters
-    let other = ts_case::replay_ts_run(&case, &d.design, &front, 0, None).unwrap();
+    let other = ts_case::replay_ts_run(&case, &d.design, front, 0, None).unwrap();
     assert_ne!(other.seed, seed);
     assert_ne!(other.record.x0_scale, c.records[0].x0_scale);
 }

@@ -910,11 +910,10 @@ fn ts_replay(
     json: bool,
     overwrite: report::Overwrite,
 ) -> Result<(), Error> {
-    let front = ts_case::front_end(case)?;
     let d = ts_case::run_ts_design(case)?;
-    let r = ts_case::replay_ts_run(case, &d.design, &front, index, seed)?;
+    let r = ts_case::replay_ts_run(case, &d.design, &d.front, index, seed)?;
     let dir = output::out_dir(out, &format!("{}/replay-{index}", case.name), overwrite)?;
-    let text = output::write_ts_replay(&dir, &r, &front.section)?;
+    let text = output::write_ts_replay(&dir, &r, &d.front.section)?;
     if json {
         println!("{text}");
     } else {
