@@ -286,3 +286,22 @@ fn a_design_for_another_plant_is_refused_unless_that_is_the_point() {
     let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(m.get("design_for_another_plant").is_none());
 }
+
+/// `--replay` re-designs from the case, as the campaign did; a `--design` beside it would be
+/// ignored, so it is refused (exit 2), for the vehicle and for a `[ts]` case alike.
+#[test]
+fn replay_refuses_a_design_file() {
+    let dir = tempfile::tempdir().unwrap();
+    for case in ["vehicle-redundant", "pendulum-sector"] {
+        let o = tsftc(
+            &["simulate", case, "--replay", "0", "--design", "design.json"],
+            dir.path(),
+        );
+        assert_eq!(o.status.code(), Some(2), "{case}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("--replay re-designs from the case") && err.contains("design.json"),
+            "{case}: {err}"
+        );
+    }
+}
