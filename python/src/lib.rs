@@ -219,10 +219,13 @@ fn verified(cert: synth::certificate::Certificate) -> PyResult<String> {
 #[pyfunction]
 fn design_case(py: Python<'_>, case: &str) -> PyResult<String> {
     let case = load_case(case)?;
-    let outcome = py
-        .detach(|| pipeline::design::run_design(&case))
+    let design = py
+        .detach(|| match case.ts {
+            Some(_) => pipeline::ts_case::run_ts_design(&case).map(|o| o.design),
+            None => pipeline::design::run_design(&case).map(|o| o.design),
+        })
         .map_err(py_err)?;
-    json(&outcome.design)
+    json(&design)
 }
 
 /// `tsftc run CASE [--out DIR] [--force]`: summary.json's text; the report is written only when
@@ -239,16 +242,21 @@ fn run_case(py: Python<'_>, case: &str, out: Option<PathBuf>, force: bool) -> Py
     if let Some(dir) = &out {
         report::check_ownership(dir, overwrite).map_err(|e| py_err(pipeline::Error::Output(e)))?;
     }
-    let r = py
-        .detach(|| -> Result<_, pipeline::Error> {
-            let r = pipeline::run::run(&case, &pipeline::Silent)?;
+    py.detach(|| -> Result<_, pipeline::Error> {
+        if case.ts.is_some() {
+            let r = pipeline::ts_case::run(&case, &pipeline::Silent)?;
             if let Some(dir) = &out {
-                pipeline::output::write_run(dir, overwrite, &r)?;
+                pipeline::output::write_ts_run(dir, overwrite, &r)?;
             }
-            Ok(r)
-        })
-        .map_err(py_err)?;
-    json(&r.summary)
+            return pipeline::output::to_json(&r.summary);
+        }
+        let r = pipeline::run::run(&case, &pipeline::Silent)?;
+        if let Some(dir) = &out {
+            pipeline::output::write_run(dir, overwrite, &r)?;
+        }
+        pipeline::output::to_json(&r.summary)
+    })
+    .map_err(py_err)
 }
 
 /// A trace as `(run, column names, samples × columns array)`.
@@ -266,6 +274,31 @@ fn simulate<'py>(
 ) -> PyResult<(String, Vec<PyTrace<'py>>)> {
     let case = load_case(case)?;
     let stored = design_json.map(|t| design_from("design", t)).transpose()?;
+    if case.ts.is_some() {
+        let outcome = py
+            .detach(|| -> Result<_, pipeline::Error> {
+                let front = pipeline::ts_case::front_end(&case)?;
+                let (design, mismatch) = match stored {
+                    Some(d) => {
+                        let mismatch = pipeline::ts_case::stored_design_for(
+                            &case,
+                            &front,
+                            &d,
+                            "design",
+                            plant_differs,
+                        )?;
+                        (d, mismatch)
+                    }
+                    None => (pipeline::ts_case::run_ts_design(&case)?.design, None),
+                };
+                let mut outcome = pipeline::ts_case::simulate_ts(&case, &design, &front)?;
+                outcome.design_mismatch = mismatch;
+                Ok(outcome)
+            })
+            .map_err(py_err)?;
+        let metrics = json(&pipeline::ts_case::metrics_file(&case, &outcome))?;
+        return Ok((metrics, py_traces(py, &outcome.traces)?));
+    }
     let outcome = py
         .detach(|| -> Result<_, pipeline::Error> {
             let (fit, design, mismatch) = match stored {
@@ -297,8 +330,16 @@ fn simulate<'py>(
         })
         .map_err(py_err)?;
     let metrics = json(&pipeline::simulate::metrics_file(&case, &outcome))?;
-    let mut traces = Vec::with_capacity(outcome.traces.len());
-    for (name, trace) in &outcome.traces {
+    Ok((metrics, py_traces(py, &outcome.traces)?))
+}
+
+/// Named traces as [`PyTrace`]s.
+fn py_traces<'py>(
+    py: Python<'py>,
+    named: &[(String, sim::run::Trace)],
+) -> PyResult<Vec<PyTrace<'py>>> {
+    let mut traces = Vec::with_capacity(named.len());
+    for (name, trace) in named {
         let rows: Vec<Vec<f64>> = trace.rows().map(<[f64]>::to_vec).collect();
         let array = if rows.is_empty() {
             PyArray2::zeros(py, [0, trace.columns.len()], false)
@@ -307,7 +348,7 @@ fn simulate<'py>(
         };
         traces.push((name.clone(), trace.columns.clone(), array));
     }
-    Ok((metrics, traces))
+    Ok(traces)
 }
 
 /// `tsftc campaign CASE --runs N --seed S --threads T --json`: the campaign's summary.json and
@@ -322,6 +363,33 @@ fn campaign(
     threads: usize,
 ) -> PyResult<String> {
     let case = load_case(case)?;
+    if case.ts.is_some() {
+        let c = py
+            .detach(|| -> Result<_, pipeline::Error> {
+                let d = pipeline::ts_case::run_ts_design(&case)?;
+                pipeline::ts_case::run_ts_campaign(
+                    &case,
+                    &d.design,
+                    &d.front,
+                    runs,
+                    seed,
+                    (0, 1),
+                    threads,
+                    &pipeline::Silent,
+                )
+            })
+            .map_err(py_err)?;
+        return json(&serde_json::json!({
+            "summary": {
+                "case": c.case,
+                "runs": c.records.len(),
+                "seed": c.settings.seed,
+                "pass_rate": c.pass_rate,
+                "seconds": c.seconds,
+            },
+            "campaign": c,
+        }));
+    }
     let runs = runs.unwrap_or(case.campaign.runs);
     let seed = seed.unwrap_or(case.campaign.seed);
     let c = py

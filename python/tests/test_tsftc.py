@@ -296,3 +296,49 @@ def test_the_gil_is_released_during_a_design():
     # Python kept running on this thread while the design ran in Rust
     assert time.perf_counter() - start > 0.01
     assert ticks > 1000
+
+
+# ---- a T–S model of one's own ([ts] cases) ----------------------------------------------
+
+
+def test_a_ts_case_is_designed_as_its_own_model_not_as_the_default_car(tmp_path):
+    d = tsftc.design("pendulum-ts")
+    assert d["case"] == "pendulum-ts"
+    assert d["certificate"]["verified"] is True
+    # the design's plant is the case's two-rule pendulum (two states, one input), not the car
+    assert len(d["plant"]["A"]) == 2 and len(d["plant"]["A"][0]) == 2
+    exe = cli_binary()
+    if exe is None:
+        pytest.skip("no tsftc binary built in this checkout (cargo build --release -p tsftc)")
+    out = tmp_path / "cli"
+    subprocess.run([exe, "design", "pendulum-ts", "--out", str(out)], check=True, capture_output=True)
+    cli = json.loads((out / "design.json").read_text())
+    assert cli["controller"]["K"] == d["controller"]["K"]
+    assert cli["plant"] == d["plant"]
+
+
+def test_a_ts_case_simulates_and_runs_its_campaign_from_python(tmp_path):
+    metrics, traces = tsftc.simulate("pendulum-sector")
+    assert "ftc_faults" in traces
+    t = traces["ftc_faults"]
+    assert np.all(np.diff(t["t (s)"]) > 0)
+    assert metrics["case"] == "pendulum-sector"
+    c = tsftc.campaign("pendulum-sector", runs=5, seed=2, threads=1)
+    records = c["campaign"]["records"]
+    assert [r["index"] for r in records] == list(range(5))
+    assert c["summary"]["pass_rate"] == c["campaign"]["pass_rate"]
+    exe = cli_binary()
+    if exe is None:
+        pytest.skip("no tsftc binary built in this checkout (cargo build --release -p tsftc)")
+    out = tmp_path / "cli"
+    subprocess.run([exe, "campaign", "pendulum-sector", "--runs", "5", "--seed", "2", "--out", str(out)],
+                   check=True, capture_output=True)
+    cli = json.loads((out / "campaign.json").read_text())
+    assert cli["records"] == records
+
+
+def test_run_case_of_a_ts_case_writes_its_report(tmp_path):
+    out = tmp_path / "tank"
+    s = tsftc.run_case("three-tank", out=str(out))
+    assert s["case"] == "three-tank" and s["verified"] is True
+    assert (out / "report.html").exists() and (out / "design.json").exists()

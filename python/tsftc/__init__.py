@@ -237,7 +237,7 @@ def certify(
 
 def design(case: str = "vehicle-paper") -> Dict[str, Any]:
     """Fit, observer, controller and certificates of a case (an embedded name or a TOML path):
-    the dict ``design.json`` holds."""
+    the dict ``design.json`` holds. A ``[ts]`` case is designed on its own T–S model (no fit)."""
     return json.loads(_tsftc.design_case(str(case)))
 
 
@@ -286,6 +286,8 @@ def campaign(
     threads: int = 0,
 ) -> Dict[str, Any]:
     """A Monte Carlo campaign as ``tsftc campaign``: ``{"summary": …, "campaign": …}`` with
-    the summary.json and campaign.json dicts (``threads=0``: all cores)."""
+    the summary.json and campaign.json dicts (``threads=0``: all cores). A ``[ts]`` case runs
+    its ``[ts.campaign]`` (summary: case, runs, seed, pass rates, seconds); a metric that is not
+    finite (a diverged run's final ratio) is the string ``"inf"``, as in the files."""
     return json.loads(_tsftc.campaign(str(case), runs, seed, int(threads)))
 

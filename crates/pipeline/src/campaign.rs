@@ -174,16 +174,22 @@ impl Criterion {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LawMetrics {
     /// max |β| (rad).
+    #[serde(with = "crate::json_float")]
     pub max_beta: f64,
     /// max |r| (rad/s).
+    #[serde(with = "crate::json_float")]
     pub max_r: f64,
     /// max |r̂ − r| (rad/s).
+    #[serde(with = "crate::json_float")]
     pub est_err_r: f64,
     /// max |r − r_ref| (rad/s), reference: FTC without faults on the same plant.
+    #[serde(with = "crate::json_float")]
     pub dev_r: f64,
     /// RMS of u (rad).
+    #[serde(with = "crate::json_float")]
     pub u_rms: f64,
     /// max |u| (rad).
+    #[serde(with = "crate::json_float")]
     pub max_u: f64,
     /// Every pass criterion that judges this law holds (see [`RunLaw::judged_by`]).
     pub pass: bool,
@@ -768,7 +774,7 @@ fn inside_budget(case: &Case, b: &crate::design::CertifiedBudget, run: &Sampled)
 }
 
 /// A shard of a campaign (or a whole one): what `--shard` writes and `merge` reads.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ShardFile {
     /// Case name.
     pub case: String,
@@ -1382,14 +1388,23 @@ pub fn replay_command(f: &ShardFile, index: usize) -> String {
     format!("tsftc simulate {quoted} --replay {index} --seed {}", f.seed)
 }
 
+/// Shard files as read: the vehicle's campaign's or a `[ts]` campaign's (one kind per merge).
+pub enum Shards {
+    /// Shards of the vehicle's campaign.
+    Vehicle(Vec<ShardFile>),
+    /// Shards of a `[ts]` campaign.
+    Ts(Vec<crate::ts_case::TsCampaignResult>),
+}
+
 /// Reads campaign shard files: each input is a `shard-*.json` file, or a directory whose
-/// `shard-*.json` files are taken in name order.
+/// `shard-*.json` files are taken in name order. A file whose `kind` is
+/// [`crate::ts_case::TS_CAMPAIGN_KIND`] is a `[ts]` campaign's; all must be of one kind.
 ///
 /// # Errors
 /// [`Error::Read`] or [`Error::Json`] naming the file; [`Error::Input`] for a record without
-/// its sampled parameters.
-pub fn read_shards(inputs: &[std::path::PathBuf]) -> Result<Vec<ShardFile>, Error> {
-    let mut shards = Vec::new();
+/// its sampled parameters, or shards of both kinds.
+pub fn read_shards(inputs: &[std::path::PathBuf]) -> Result<Shards, Error> {
+    let (mut vehicle, mut ts) = (Vec::new(), Vec::new());
     for input in inputs {
         let files: Vec<std::path::PathBuf> = if input.is_dir() {
             let mut v: Vec<std::path::PathBuf> = std::fs::read_dir(input)
@@ -1415,11 +1430,18 @@ pub fn read_shards(inputs: &[std::path::PathBuf]) -> Result<Vec<ShardFile>, Erro
                 path: f.clone(),
                 source,
             })?;
-            let shard: ShardFile = serde_json::from_str(&text).map_err(|source| Error::Json {
+            let json = |source| Error::Json {
                 path: f.clone(),
                 what: "shard file",
                 source,
-            })?;
+            };
+            let value: serde_json::Value = serde_json::from_str(&text).map_err(json)?;
+            if value.get("kind").and_then(|k| k.as_str()) == Some(crate::ts_case::TS_CAMPAIGN_KIND)
+            {
+                ts.push(serde_json::from_value(value).map_err(json)?);
+                continue;
+            }
+            let shard: ShardFile = serde_json::from_value(value).map_err(json)?;
             // every record must carry the sampled parameters the figures and runs.csv read
             if let Some(r) = shard
                 .records
@@ -1435,10 +1457,18 @@ pub fn read_shards(inputs: &[std::path::PathBuf]) -> Result<Vec<ShardFile>, Erro
                     PARAM_NAMES.join(", ")
                 )));
             }
-            shards.push(shard);
+            vehicle.push(shard);
         }
     }
-    Ok(shards)
+    match (vehicle.is_empty(), ts.is_empty()) {
+        (_, true) => Ok(Shards::Vehicle(vehicle)),
+        (true, false) => Ok(Shards::Ts(ts)),
+        (false, false) => Err(Error::Input(format!(
+            "merge: {} shard files of the vehicle's campaign and {} of a [ts] campaign: merge one campaign at a time",
+            vehicle.len(),
+            ts.len()
+        ))),
+    }
 }
 
 /// A campaign of a case as `tsftc campaign` runs it: the design first, then `runs` runs (the
@@ -1654,6 +1684,27 @@ mod tests {
             s
         };
         (shard(0, 3.0, 2, 1000.0), shard(1, 5.0, 1, 1001.0))
+    }
+
+    #[test]
+    fn a_shard_with_a_failed_run_is_read_back_and_merged() {
+        // a run whose simulation failed has every metric ∞ (failed_metrics): JSON has no
+        // infinity, and serde_json's own `null` would not read back as an f64
+        let (mut a, b) = two_timed_shards();
+        a.records[0].noftc = failed_metrics();
+        let dir = tempfile::tempdir().unwrap();
+        for s in [&a, &b] {
+            crate::output::write_shard(dir.path(), s).unwrap();
+        }
+        let text = std::fs::read_to_string(dir.path().join("shard-0-of-2.json")).unwrap();
+        assert!(text.contains(r#""max_beta": "inf""#), "{text}");
+        let Shards::Vehicle(read) = read_shards(&[dir.path().to_path_buf()]).unwrap() else {
+            panic!("vehicle shards read as [ts] shards");
+        };
+        assert_eq!(read, vec![a.clone(), b.clone()]);
+        let merged = merge(read).unwrap();
+        assert_eq!(merged.records[0].noftc, failed_metrics());
+        assert_eq!(merged, merge(vec![a, b]).unwrap());
     }
 
     #[test]

@@ -143,8 +143,16 @@ pub struct FitOutcome {
 /// stiffnesses (METHOD.md §7), the vehicle's T–S model and its vertices.
 ///
 /// # Errors
-/// [`Error::Failed`] when the fit or the vehicle model fails.
+/// [`Error::Input`] for a `[ts]` case (its model is given: nothing to fit, and no vehicle to
+/// design); [`Error::Failed`] when the fit or the vehicle model fails.
 pub fn run_fit(case: &Case) -> Result<FitOutcome, Error> {
+    // every vehicle stage starts here: a [ts] case must not silently become the default car
+    if case.ts.is_some() {
+        return Err(Error::Input(format!(
+            "case '{}' has a [ts] section: its T–S model is given, there is nothing to fit (its design, simulation, campaign and run are ts_case's: `tsftc design`, `simulate`, `campaign`, `run` choose them)",
+            case.name
+        )));
+    }
     let input = |e: vehicle::VehicleError| Error::Input(format!("case '{}': {e}", case.name));
     let vehicle =
         SingleTrack::new(&case.vehicle, &case.tyre, case.model.disturbance_unit).map_err(input)?;

@@ -3,7 +3,7 @@
 //! Python package. Nothing here prints or exits; files are written only by [`output`].
 //!
 //! Modules in data-flow order; each uses only the ones before it:
-//! [`case`] (the case file and its sections) → [`label`] (names for people) → [`model_file`] (raw matrices) → [`analyze`] →
+//! [`json_float`] (infinities in result files read back) → [`case`] (the case file and its sections) → [`label`] (names for people) → [`model_file`] (raw matrices) → [`analyze`] →
 //! [`synth`] (synthesis on raw matrices) → [`fit`] (tyre fit, T–S model) → [`design`]
 //! (observer, controller, certificates; `verify`) → [`simulate`] → [`campaign`] → [`esc`] (the
 //! ESC cluster's bank in the loop) → [`run`] (the whole pipeline and the report's content) →
@@ -28,6 +28,7 @@ pub mod design;
 mod error;
 pub mod esc;
 pub mod fit;
+pub mod json_float;
 pub mod label;
 pub mod model_file;
 pub mod output;

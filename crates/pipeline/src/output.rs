@@ -207,6 +207,16 @@ pub fn write_shard(dir: &Path, f: &ShardFile) -> Result<PathBuf, Error> {
     Ok(path)
 }
 
+/// One shard of a `[ts]` campaign as `shard-K-of-M.json`; returns its path.
+///
+/// # Errors
+/// As [`write()`].
+pub fn write_ts_shard(dir: &Path, c: &TsCampaignResult) -> Result<PathBuf, Error> {
+    let path = dir.join(format!("shard-{}-of-{}.json", c.shard[0], c.shard[1]));
+    write(&path, to_json(c)?.as_bytes())?;
+    Ok(path)
+}
+
 /// `tsftc run`: everything into `target`, staged beside it and renamed into place, so a failure
 /// leaves the previous output as it was. `target` must be tsftc's (or absent, or empty) unless
 /// `overwrite` is [`Overwrite::Force`]; a regular file is never replaced.

@@ -13,7 +13,7 @@ use crate::{Error, Progress};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use report::{Figure, LineStyle, Panel, Series};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use sim::run::{
     metrics, run_law, simulate, trace_columns, Integrator, LoopSetup, RmsMax, Scenario, Trace,
     TsPlant, RUNS,
@@ -140,6 +140,32 @@ pub fn run_ts_design(case: &Case) -> Result<TsDesignOutcome, Error> {
         measured,
     )?;
     Ok(TsDesignOutcome { front, design })
+}
+
+/// A stored design to simulate on the case's plant (`simulate --design`): it must read the
+/// premise as the case does ([`check_premise_reading`], never waived), and a design made for
+/// other matrices ([`design_mismatch`]) is refused unless `plant_differs`; returns the
+/// mismatch, which the outcome then states. `origin` names the design (its file).
+///
+/// # Errors
+/// [`Error::Input`] naming `origin` and what differs.
+pub fn stored_design_for(
+    case: &Case,
+    front: &TsFrontEnd,
+    stored: &DesignFile,
+    origin: &str,
+    plant_differs: bool,
+) -> Result<Option<String>, Error> {
+    check_premise_reading(stored, &front.section)
+        .map_err(|e| Error::Input(format!("{origin}: {e}")))?;
+    let mismatch = design_mismatch(stored, &front.model);
+    if let (Some(what), false) = (&mismatch, plant_differs) {
+        return Err(Error::Input(format!(
+            "{origin}: made for another plant than case '{}' (design for '{}'): {what}; pass --plant-differs (Python: plant_differs=True) if that is the point",
+            case.name, stored.case
+        )));
+    }
+    Ok(mismatch)
 }
 
 /// Whether a stored design reads the premise as the case defines it (METHOD.md §6a): a design
@@ -570,7 +596,7 @@ pub fn sim_summary(out: &TsSimOutcome, section: &TsSection) -> String {
 }
 
 /// One run of a `[ts]` campaign.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TsCampaignRecord {
     /// Run index.
     pub index: usize,
@@ -580,57 +606,93 @@ pub struct TsCampaignRecord {
     pub x0_scale: f64,
     /// Per law (`ftc_faults`, `ftc_faultfree`, `noftc_faults`, `open_loop`): passed.
     pub pass: BTreeMap<String, bool>,
-    /// Per law: max_k |x_k(T)| / max_k |x_k(0)| (∞ when the run diverged).
+    /// Per law: max_k |x_k(T)| / max_k |x_k(0)| (∞ when the run diverged, written `"inf"`).
+    #[serde(with = "crate::json_float::map")]
     pub final_ratio: BTreeMap<String, f64>,
     /// Per law: the true premise left the validity domain (or a state the sector region).
     pub leaves_domain: BTreeMap<String, bool>,
 }
 
-/// A `[ts]` campaign.
-#[derive(Clone, Debug, Serialize)]
+/// What marks a file as a `[ts]` campaign (or one of its shards), beside the vehicle's.
+pub const TS_CAMPAIGN_KIND: &str = "ts-campaign";
+
+/// A `[ts]` campaign, or the shard `K/M` of one (the runs with index mod M = K): the shard
+/// files of `tsftc campaign --shard` are this, and [`merge_ts`] joins them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TsCampaignResult {
-    /// The settings (the case's `[ts.campaign]` with the runs and seed in force).
+    /// Always [`TS_CAMPAIGN_KIND`].
+    pub kind: String,
+    /// The case's name.
+    pub case: String,
+    /// Where the case came from (a file or an embedded name), as the replay command needs it.
+    pub case_source: String,
+    /// The settings (the case's `[ts.campaign]` with the runs and seed in force; `runs` is the
+    /// campaign's total, of which a shard holds its share).
     pub settings: TsCampaign,
-    /// Per law: the fraction of runs that passed.
+    /// `[K, M]`: the runs with index mod M = K (`[0, 1]`: the whole campaign).
+    pub shard: [usize; 2],
+    /// Per law: the fraction of the records that passed.
     pub pass_rate: BTreeMap<String, f64>,
-    /// Every run.
+    /// The records, in index order.
     pub records: Vec<TsCampaignRecord>,
-    /// Wall time (s).
+    /// Wall time of the runs (s); of a merged campaign, the shards' wall times summed (the
+    /// compute time, not the elapsed time).
     pub seconds: f64,
+}
+
+fn pass_rates(records: &[TsCampaignRecord]) -> BTreeMap<String, f64> {
+    CAMPAIGN_LAWS
+        .iter()
+        .map(|law| {
+            let passed = records.iter().filter(|r| r.pass[*law]).count();
+            (law.to_string(), passed as f64 / records.len().max(1) as f64)
+        })
+        .collect()
 }
 
 /// The laws a campaign run simulates.
 pub const CAMPAIGN_LAWS: [&str; 4] = ["ftc_faults", "ftc_faultfree", "noftc_faults", "open_loop"];
 
-/// Monte Carlo runs of the fixed design on perturbed T–S plants (`[ts.campaign]`): each run
+/// Monte Carlo runs of the fixed design on perturbed T–S plants (`[ts.campaign]`), the runs of
+/// `shard = (K, M)` only (index mod M = K; `(0, 1)`: all): each run
 /// multiplies every entry of every `A_i`, `B_i` by `1 + ε`, ε ~ U(−ρ, ρ), scales `x0` and
 /// simulates the four laws by Dormand–Prince (rtol 1e-6, atol 1e-8, 500 samples); a law passes
 /// when the true premise stays in the validity domain and `max_k |x_k(T)| ≤ settle · max_k
 /// |x_k(0)|` (a diverged run fails). Runs are independent and seeded by (seed, index), so a
-/// result does not depend on the threads.
+/// result depends neither on the threads nor on the sharding.
 ///
 /// # Errors
-/// [`Error::Input`] for bad settings or a scenario that does not fit; never for a run that
-/// diverges (it fails its law).
+/// [`Error::Input`] for bad settings, a shard that holds no run or a scenario that does not
+/// fit; never for a run that diverges (it fails its law).
+#[allow(clippy::too_many_arguments)]
 pub fn run_ts_campaign(
     case: &Case,
     design: &DesignFile,
     front: &TsFrontEnd,
     runs: Option<usize>,
     seed: Option<u64>,
+    shard: (usize, usize),
     threads: usize,
     progress: &dyn Progress,
 ) -> Result<TsCampaignResult, Error> {
     use rayon::prelude::*;
     let settings = campaign_settings(case, front, runs, seed)?;
+    let (k, m) = shard;
+    let indices: Vec<usize> = (0..settings.runs).filter(|i| i % m.max(1) == k).collect();
+    if m == 0 || k >= m || indices.is_empty() {
+        return Err(Error::Input(format!(
+            "case '{}': shard {k}/{m} of {} runs holds no run (K < M ≤ runs)",
+            case.name, settings.runs
+        )));
+    }
     let t0 = std::time::Instant::now();
-    progress.campaign_start(settings.runs);
+    progress.campaign_start(indices.len());
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| Error::Failed(format!("campaign: cannot start threads: {e}")))?;
     let records: Vec<TsCampaignRecord> = pool.install(|| {
-        (0..settings.runs)
+        indices
             .into_par_iter()
             .map(|index| {
                 let (record, _) = campaign_run(case, design, front, &settings, index)?;
@@ -640,18 +702,101 @@ pub fn run_ts_campaign(
             .collect::<Result<_, Error>>()
     })?;
     progress.campaign_end();
-    let pass_rate = CAMPAIGN_LAWS
-        .iter()
-        .map(|law| {
-            let passed = records.iter().filter(|r| r.pass[*law]).count();
-            (law.to_string(), passed as f64 / records.len().max(1) as f64)
-        })
-        .collect();
     Ok(TsCampaignResult {
+        kind: TS_CAMPAIGN_KIND.into(),
+        case: case.name.clone(),
+        case_source: case.source.clone(),
         settings,
-        pass_rate,
+        shard: [k, m],
+        pass_rate: pass_rates(&records),
         records,
         seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Joins the shards of one `[ts]` campaign: same case, settings and split, every run exactly
+/// once; the pass rates are those of all the records, the seconds the shards' summed.
+///
+/// # Errors
+/// [`Error::Input`] for no shards, a file of another campaign or split, or a run missing or
+/// present twice.
+pub fn merge_ts(shards: Vec<TsCampaignResult>) -> Result<TsCampaignResult, Error> {
+    let first = shards
+        .first()
+        .ok_or_else(|| Error::Input("merge: no shard files".into()))?
+        .clone();
+    let m = first.shard[1];
+    let mut seen = vec![false; m];
+    let mut records = Vec::new();
+    let mut seconds = 0.0;
+    for s in &shards {
+        if s.kind != TS_CAMPAIGN_KIND
+            || s.case != first.case
+            || s.case_source != first.case_source
+            || s.settings != first.settings
+        {
+            return Err(Error::Input(format!(
+                "merge: shard {:?} is from another campaign (case '{}' from {}, or other [ts.campaign] settings, seed or runs)",
+                s.shard, s.case, s.case_source
+            )));
+        }
+        let [k, mk] = s.shard;
+        if mk != m || k >= m {
+            return Err(Error::Input(format!(
+                "merge: shard {k}/{mk} is not of the split into {m} of shard {:?}",
+                first.shard
+            )));
+        }
+        if std::mem::replace(&mut seen[k], true) {
+            return Err(Error::Input(format!("merge: shard {k}/{m} is given twice")));
+        }
+        if !(s.seconds.is_finite() && s.seconds >= 0.0) {
+            return Err(Error::Input(format!(
+                "merge: shard {k}/{m}: seconds = {} is not a duration",
+                s.seconds
+            )));
+        }
+        if let Some(r) = s.records.iter().find(|r| r.index % m != k) {
+            return Err(Error::Input(format!(
+                "merge: shard {k}/{m} holds run {}, which is not of its share",
+                r.index
+            )));
+        }
+        records.extend(s.records.iter().cloned());
+        seconds += s.seconds;
+    }
+    let missing: Vec<String> = (0..m)
+        .filter(|&k| !seen[k] && k < first.settings.runs)
+        .map(|k| format!("{k}/{m}"))
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::Input(format!(
+            "merge: shard {} of the split into {m} not given",
+            missing.join(", ")
+        )));
+    }
+    records.sort_by_key(|r| r.index);
+    for (expected, r) in records.iter().enumerate() {
+        if r.index != expected {
+            return Err(Error::Input(format!(
+                "merge: run {expected} is missing or duplicated (found {})",
+                r.index
+            )));
+        }
+    }
+    if records.len() != first.settings.runs {
+        return Err(Error::Input(format!(
+            "merge: {} of {} runs present",
+            records.len(),
+            first.settings.runs
+        )));
+    }
+    Ok(TsCampaignResult {
+        shard: [0, 1],
+        pass_rate: pass_rates(&records),
+        records,
+        seconds,
+        ..first
     })
 }
 
@@ -1126,7 +1271,7 @@ pub fn pipeline(case: &Case, progress: &dyn Progress) -> Result<TsPipeline, Erro
     );
     let campaign = match &design.front.section.campaign {
         Some(_) => {
-            let c = run_ts_campaign(case, d, &design.front, None, None, 0, progress)?;
+            let c = run_ts_campaign(case, d, &design.front, None, None, (0, 1), 0, progress)?;
             progress.stage("campaign", &pass_rate_line(&c), c.seconds);
             Some(c)
         }

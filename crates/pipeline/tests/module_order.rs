@@ -4,9 +4,10 @@
 
 use std::path::Path;
 
-/// Data-flow order; `error` and the crate root (`Error`, `Progress`, `Silent`) come first.
-const ORDER: [&str; 16] = [
+/// Data-flow order; `error`, `json_float` (result files' numbers) and the crate root (`Error`, `Progress`, `Silent`) come first.
+const ORDER: [&str; 17] = [
     "error",
+    "json_float",
     "case",
     "label",
     "model_file",

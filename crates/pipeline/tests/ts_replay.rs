@@ -17,6 +17,7 @@ fn a_replayed_ts_run_is_the_campaigns_run_and_its_traces_give_its_record() {
         front,
         Some(6),
         Some(seed),
+        (0, 1),
         2,
         &pipeline::Silent,
     )

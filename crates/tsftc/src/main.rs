@@ -508,12 +508,6 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Fit { case, out, json } => {
             let case = load_case(case.as_deref())?;
-            if case.ts.is_some() {
-                return Err(Error::Input(format!(
-                    "case '{}' has a [ts] section: its T–S model is given, there is nothing to fit (use design, simulate or run)",
-                    case.name
-                )));
-            }
             let outcome = fit::run_fit(&case)?;
             let dir = output::out_dir(out, &case.name, overwrite)?;
             let text = output::write_fit(&dir, &outcome)?;
@@ -576,18 +570,26 @@ fn run(cli: Cli) -> Result<(), Error> {
             action: Some(CampaignAction::Merge { inputs, out }),
             ..
         } => {
-            let merged = campaign::merge(campaign::read_shards(&inputs)?)?;
+            let shards = campaign::read_shards(&inputs)?;
             let dir = out
                 .or_else(|| inputs.first().filter(|p| p.is_dir()).cloned())
                 .unwrap_or_else(|| PathBuf::from("."));
-            let dir = output::out_dir(Some(dir), "", overwrite)?;
-            output::write_campaign(&dir, &merged)?;
-            println!(
-                "merged {} runs into {}",
-                merged.records.len(),
-                dir.display()
-            );
-            println!("pass: {}", campaign::pass_rate_line(&merged));
+            let (runs, pass) = match shards {
+                campaign::Shards::Vehicle(shards) => {
+                    let merged = campaign::merge(shards)?;
+                    let dir = output::out_dir(Some(dir.clone()), "", overwrite)?;
+                    output::write_campaign(&dir, &merged)?;
+                    (merged.records.len(), campaign::pass_rate_line(&merged))
+                }
+                campaign::Shards::Ts(shards) => {
+                    let merged = ts_case::merge_ts(shards)?;
+                    let dir = output::out_dir(Some(dir.clone()), "", overwrite)?;
+                    output::write_ts_campaign(&dir, &merged)?;
+                    (merged.records.len(), ts_case::pass_rate_line(&merged))
+                }
+            };
+            println!("merged {runs} runs into {}", dir.display());
+            println!("pass: {pass}");
             Ok(())
         }
         Command::Campaign {
@@ -832,17 +834,9 @@ fn ts_simulate(
     let (design, mismatch) = match design_path {
         Some(path) => {
             let stored = design::read_design_file(&path)?;
-            ts_case::check_premise_reading(&stored, &front.section)
-                .map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
-            let mismatch = ts_case::design_mismatch(&stored, &front.model);
-            if let (Some(what), false) = (&mismatch, plant_differs) {
-                return Err(Error::Input(format!(
-                    "{}: made for another plant than case '{}' (design for '{}'): {what}; pass --plant-differs if that is the point",
-                    path.display(),
-                    case.name,
-                    stored.case
-                )));
-            }
+            let origin = path.display().to_string();
+            let mismatch =
+                ts_case::stored_design_for(case, &front, &stored, &origin, plant_differs)?;
             (stored, mismatch)
         }
         None => (ts_case::run_ts_design(case)?.design, None),
@@ -863,7 +857,7 @@ fn ts_simulate(
     Ok(())
 }
 
-/// `tsftc campaign` on a `[ts]` case (no shards: one process holds the runs).
+/// `tsftc campaign` on a `[ts]` case: the whole campaign, or with `--shard K/M` one shard file.
 fn ts_campaign(
     case: &case::Case,
     runs: Option<usize>,
@@ -873,12 +867,11 @@ fn ts_campaign(
     out: Option<PathBuf>,
     overwrite: report::Overwrite,
 ) -> Result<(), Error> {
-    if shard.is_some() {
-        return Err(Error::Input(format!(
-            "case '{}': --shard is for the vehicle's campaign; a [ts] campaign runs in one process",
-            case.name
-        )));
-    }
+    let shard_km = shard
+        .as_deref()
+        .map(campaign::parse_shard)
+        .transpose()?
+        .unwrap_or((0, 1));
     let d = ts_case::run_ts_design(case)?;
     let c = ts_case::run_ts_campaign(
         case,
@@ -886,10 +879,23 @@ fn ts_campaign(
         &d.front,
         runs,
         seed,
+        shard_km,
         threads.unwrap_or(0),
         &Console::new(),
     )?;
     let dir = output::out_dir(out, &format!("{}/campaign", case.name), overwrite)?;
+    if shard.is_some() {
+        let path = output::write_ts_shard(&dir, &c)?;
+        println!(
+            "shard {}/{}: {} runs in {:.2} s → {}",
+            shard_km.0,
+            shard_km.1,
+            c.records.len(),
+            c.seconds,
+            path.display()
+        );
+        return Ok(());
+    }
     output::write_ts_campaign(&dir, &c)?;
     println!(
         "campaign: {} runs in {:.2} s → {}",

@@ -174,3 +174,105 @@ fn a_stage_refusing_the_case_names_the_case_file() {
         );
     }
 }
+
+/// A `[ts]` campaign in shards: the merged shards are the unsharded campaign run for run (a
+/// diverged run's ∞ survives the files: `json_float`'s tests); an incomplete set, a shard given twice,
+/// shards of two campaigns and a shard without runs are input errors naming the cause.
+#[test]
+fn a_ts_campaign_in_shards_merges_into_the_whole_campaign() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = |args: &[&str]| {
+        let o = tsftc(args, d);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        o
+    };
+    let refused = |args: &[&str], why: &str| {
+        let o = tsftc(args, d);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&o).contains(why), "{args:?}: {}", stderr(&o));
+    };
+    let common = ["campaign", "pendulum-sector", "--runs", "13", "--seed", "4"];
+    run(&[&common[..], &["--out", "whole"]].concat());
+    for k in 0..3 {
+        let shard = format!("{k}/3");
+        let o = run(&[&common[..], &["--shard", &shard, "--out", "shards"]].concat());
+        assert!(
+            String::from_utf8_lossy(&o.stdout).contains(&format!("shard {shard}")),
+            "{}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+    }
+    run(&["campaign", "merge", "shards", "--out", "merged"]);
+    let read = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
+    assert_eq!(read("merged/runs.csv"), read("whole/runs.csv"));
+    let json = |p: &str| serde_json::from_str::<serde_json::Value>(&read(p)).unwrap();
+    let (merged, whole) = (json("merged/campaign.json"), json("whole/campaign.json"));
+    assert_eq!(merged["records"], whole["records"]);
+    assert_eq!(merged["pass_rate"], whole["pass_rate"]);
+    assert_eq!(merged["shard"], serde_json::json!([0, 1]));
+
+    refused(
+        &[
+            "campaign",
+            "merge",
+            "shards/shard-0-of-3.json",
+            "shards/shard-2-of-3.json",
+            "--out",
+            "m1",
+        ],
+        "shard 1/3 of the split into 3 not given",
+    );
+    refused(
+        &[
+            "campaign",
+            "merge",
+            "shards",
+            "shards/shard-1-of-3.json",
+            "--out",
+            "m2",
+        ],
+        "shard 1/3 is given twice",
+    );
+    run(&[
+        "campaign",
+        "three-tank",
+        "--runs",
+        "4",
+        "--shard",
+        "0/3",
+        "--out",
+        "tank",
+    ]);
+    refused(
+        &[
+            "campaign",
+            "merge",
+            "shards/shard-0-of-3.json",
+            "tank",
+            "--out",
+            "m3",
+        ],
+        "from another campaign",
+    );
+    run(&[
+        "campaign", "--runs", "4", "--shard", "0/3", "--out", "vehicle",
+    ]);
+    refused(
+        &["campaign", "merge", "shards", "vehicle", "--out", "m4"],
+        "merge one campaign at a time",
+    );
+    refused(
+        &[
+            "campaign",
+            "pendulum-sector",
+            "--runs",
+            "2",
+            "--shard",
+            "2/3",
+            "--out",
+            "none",
+        ],
+        "holds no run",
+    );
+}
