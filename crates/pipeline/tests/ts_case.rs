@@ -153,6 +153,23 @@ fn bad_ts_sections_are_input_errors_naming_the_key() {
     assert!(e.contains("[ts] campaign.perturbation"), "{e}");
 }
 
+/// The vehicle's library entry points (fit, design, campaign, run all start with the fit) refuse
+/// a `[ts]` case: without the guard they designed the default car under the case's name.
+#[test]
+fn the_vehicle_stages_refuse_a_ts_case_instead_of_designing_the_default_car() {
+    let case = Case::load(Some("pendulum-ts")).unwrap();
+    for e in [
+        pipeline::design::run_design(&case).err().unwrap(),
+        pipeline::run::run(&case, &pipeline::Silent).err().unwrap(),
+        pipeline::campaign::run_case_campaign(&case, 2, 1, (0, 1), 1, &pipeline::Silent)
+            .err()
+            .unwrap(),
+    ] {
+        assert!(e.is_bad_input(), "{e}");
+        assert!(e.to_string().contains("nothing to fit"), "{e}");
+    }
+}
+
 #[test]
 fn a_model_json_given_as_a_case_says_what_it_is() {
     let e = input_error(r#"{"A": [[[0.0, 1.0], [-1.0, -1.0]]], "B": [[[0.0], [1.0]]]}"#);
