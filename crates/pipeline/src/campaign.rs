@@ -504,7 +504,7 @@ fn passes(m: &LawMetrics, pass: &PassCriteria, law: RunLaw) -> bool {
 }
 
 /// A failed simulation (e.g. a diverging plant) counts as a failed run with infinite metrics.
-fn failed_metrics() -> LawMetrics {
+pub fn failed_metrics() -> LawMetrics {
     LawMetrics {
         max_beta: f64::INFINITY,
         max_r: f64::INFINITY,
@@ -1388,89 +1388,6 @@ pub fn replay_command(f: &ShardFile, index: usize) -> String {
     format!("tsftc simulate {quoted} --replay {index} --seed {}", f.seed)
 }
 
-/// Shard files as read: the vehicle's campaign's or a `[ts]` campaign's (one kind per merge).
-pub enum Shards {
-    /// Shards of the vehicle's campaign.
-    Vehicle(Vec<ShardFile>),
-    /// Shards of a `[ts]` campaign.
-    Ts(Vec<crate::ts_case::TsCampaignResult>),
-}
-
-/// Reads campaign shard files: each input is a `shard-*.json` file, or a directory whose
-/// `shard-*.json` files are taken in name order. A file whose `kind` is
-/// [`crate::ts_case::TS_CAMPAIGN_KIND`] is a `[ts]` campaign's; all must be of one kind.
-///
-/// # Errors
-/// [`Error::Read`] or [`Error::Json`] naming the file; [`Error::Input`] for a record without
-/// its sampled parameters, or shards of both kinds.
-pub fn read_shards(inputs: &[std::path::PathBuf]) -> Result<Shards, Error> {
-    let (mut vehicle, mut ts) = (Vec::new(), Vec::new());
-    for input in inputs {
-        let files: Vec<std::path::PathBuf> = if input.is_dir() {
-            let mut v: Vec<std::path::PathBuf> = std::fs::read_dir(input)
-                .map_err(|source| Error::Read {
-                    path: input.clone(),
-                    source,
-                })?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| {
-                    p.file_name().is_some_and(|n| {
-                        n.to_string_lossy().starts_with("shard-")
-                            && n.to_string_lossy().ends_with(".json")
-                    })
-                })
-                .collect();
-            v.sort();
-            v
-        } else {
-            vec![input.clone()]
-        };
-        for f in files {
-            let text = std::fs::read_to_string(&f).map_err(|source| Error::Read {
-                path: f.clone(),
-                source,
-            })?;
-            let json = |source| Error::Json {
-                path: f.clone(),
-                what: "shard file",
-                source,
-            };
-            let value: serde_json::Value = serde_json::from_str(&text).map_err(json)?;
-            if value.get("kind").and_then(|k| k.as_str()) == Some(crate::ts_case::TS_CAMPAIGN_KIND)
-            {
-                ts.push(serde_json::from_value(value).map_err(json)?);
-                continue;
-            }
-            let shard: ShardFile = serde_json::from_value(value).map_err(json)?;
-            // every record must carry the sampled parameters the figures and runs.csv read
-            if let Some(r) = shard
-                .records
-                .iter()
-                .find(|r| r.params.len() != PARAM_NAMES.len())
-            {
-                return Err(Error::Input(format!(
-                    "{}: run {}: params has {} values, expected {} ({})",
-                    f.display(),
-                    r.index,
-                    r.params.len(),
-                    PARAM_NAMES.len(),
-                    PARAM_NAMES.join(", ")
-                )));
-            }
-            vehicle.push(shard);
-        }
-    }
-    match (vehicle.is_empty(), ts.is_empty()) {
-        (_, true) => Ok(Shards::Vehicle(vehicle)),
-        (true, false) => Ok(Shards::Ts(ts)),
-        (false, false) => Err(Error::Input(format!(
-            "merge: {} shard files of the vehicle's campaign and {} of a [ts] campaign: merge one campaign at a time",
-            vehicle.len(),
-            ts.len()
-        ))),
-    }
-}
-
 /// A campaign of a case as `tsftc campaign` runs it: the design first, then `runs` runs (the
 /// shard `(K, M)` only) on `threads` worker threads (0: all cores).
 pub struct CampaignRun {
@@ -1684,27 +1601,6 @@ mod tests {
             s
         };
         (shard(0, 3.0, 2, 1000.0), shard(1, 5.0, 1, 1001.0))
-    }
-
-    #[test]
-    fn a_shard_with_a_failed_run_is_read_back_and_merged() {
-        // a run whose simulation failed has every metric ∞ (failed_metrics): JSON has no
-        // infinity, and serde_json's own `null` would not read back as an f64
-        let (mut a, b) = two_timed_shards();
-        a.records[0].noftc = failed_metrics();
-        let dir = tempfile::tempdir().unwrap();
-        for s in [&a, &b] {
-            crate::output::write_shard(dir.path(), s).unwrap();
-        }
-        let text = std::fs::read_to_string(dir.path().join("shard-0-of-2.json")).unwrap();
-        assert!(text.contains(r#""max_beta": "inf""#), "{text}");
-        let Shards::Vehicle(read) = read_shards(&[dir.path().to_path_buf()]).unwrap() else {
-            panic!("vehicle shards read as [ts] shards");
-        };
-        assert_eq!(read, vec![a.clone(), b.clone()]);
-        let merged = merge(read).unwrap();
-        assert_eq!(merged.records[0].noftc, failed_metrics());
-        assert_eq!(merged, merge(vec![a, b]).unwrap());
     }
 
     #[test]

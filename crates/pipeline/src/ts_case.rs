@@ -714,6 +714,89 @@ pub fn run_ts_campaign(
     })
 }
 
+/// Shard files as read: the vehicle's campaign's or a `[ts]` campaign's (one kind per merge).
+pub enum CampaignShards {
+    /// Shards of the vehicle's campaign.
+    Vehicle(Vec<crate::campaign::ShardFile>),
+    /// Shards of a `[ts]` campaign.
+    Ts(Vec<TsCampaignResult>),
+}
+
+/// Reads campaign shard files of either campaign (here, after both, so that `campaign` need
+/// not know `[ts]`): each input is a `shard-*.json` file, or a directory whose
+/// `shard-*.json` files are taken in name order. A file whose `kind` is
+/// [`TS_CAMPAIGN_KIND`] is a `[ts]` campaign's; all must be of one kind.
+///
+/// # Errors
+/// [`Error::Read`] or [`Error::Json`] naming the file; [`Error::Input`] for a record without
+/// its sampled parameters, or shards of both kinds.
+pub fn read_campaign_shards(inputs: &[std::path::PathBuf]) -> Result<CampaignShards, Error> {
+    let (mut vehicle, mut ts) = (Vec::new(), Vec::new());
+    for input in inputs {
+        let files: Vec<std::path::PathBuf> = if input.is_dir() {
+            let mut v: Vec<std::path::PathBuf> = std::fs::read_dir(input)
+                .map_err(|source| Error::Read {
+                    path: input.clone(),
+                    source,
+                })?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.file_name().is_some_and(|n| {
+                        n.to_string_lossy().starts_with("shard-")
+                            && n.to_string_lossy().ends_with(".json")
+                    })
+                })
+                .collect();
+            v.sort();
+            v
+        } else {
+            vec![input.clone()]
+        };
+        for f in files {
+            let text = std::fs::read_to_string(&f).map_err(|source| Error::Read {
+                path: f.clone(),
+                source,
+            })?;
+            let json = |source| Error::Json {
+                path: f.clone(),
+                what: "shard file",
+                source,
+            };
+            let value: serde_json::Value = serde_json::from_str(&text).map_err(json)?;
+            if value.get("kind").and_then(|k| k.as_str()) == Some(TS_CAMPAIGN_KIND) {
+                ts.push(serde_json::from_value(value).map_err(json)?);
+                continue;
+            }
+            let shard: crate::campaign::ShardFile = serde_json::from_value(value).map_err(json)?;
+            // every record must carry the sampled parameters the figures and runs.csv read
+            if let Some(r) = shard
+                .records
+                .iter()
+                .find(|r| r.params.len() != crate::campaign::PARAM_NAMES.len())
+            {
+                return Err(Error::Input(format!(
+                    "{}: run {}: params has {} values, expected {} ({})",
+                    f.display(),
+                    r.index,
+                    r.params.len(),
+                    crate::campaign::PARAM_NAMES.len(),
+                    crate::campaign::PARAM_NAMES.join(", ")
+                )));
+            }
+            vehicle.push(shard);
+        }
+    }
+    match (vehicle.is_empty(), ts.is_empty()) {
+        (_, true) => Ok(CampaignShards::Vehicle(vehicle)),
+        (true, false) => Ok(CampaignShards::Ts(ts)),
+        (false, false) => Err(Error::Input(format!(
+            "merge: {} shard files of the vehicle's campaign and {} of a [ts] campaign: merge one campaign at a time",
+            vehicle.len(),
+            ts.len()
+        ))),
+    }
+}
+
 /// Joins the shards of one `[ts]` campaign: same case, settings and split, every run exactly
 /// once; the pass rates are those of all the records, the seconds the shards' summed.
 ///
@@ -1066,8 +1149,8 @@ pub fn equation_mismatch(front: &TsFrontEnd) -> Option<String> {
     let eq = front.equations.as_ref()?;
     if let Some(sector) = &front.section.sector_summary {
         return Some(format!(
-            "the T–S model equals them on the region (sector nonlinearity, METHOD.md §11): max relative mismatch {:.1e} of the quasi-LPV form and {:.1e} of the corner models on {} samples and the region's corners",
-            sector.rewrite_error, sector.affine_error, sector.samples
+            "the T–S model equals them on the region (sector nonlinearity, METHOD.md §11): max relative mismatch {:.1e} of the quasi-LPV form, {:.1e} of the corner models and {:.1e} of the model as designed and simulated (its rules, weights and premise map) on {} samples and the region's corners",
+            sector.rewrite_error, sector.affine_error, sector.assembled_error, sector.samples
         ));
     }
     let m = &front.model;
@@ -1201,6 +1284,23 @@ pub fn premise_statement(front: &TsFrontEnd, design: &DesignFile) -> String {
         format!("{} = {expr}", p.name)
     };
     let what = match &front.section.sector_summary {
+        Some(sector) if sector.premises.len() > 1 => format!(
+            "{} premises, each proven on the region {:?} by interval arithmetic: {}; the {} rules are the corners of their bounds (sector nonlinearity, Tanaka & Wang 2001 §2.2, METHOD.md §11; {})",
+            sector.premises.len(),
+            sector.region,
+            (front.section.grid.iter().zip(&sector.premises))
+                .map(|((spec, _), (name, [lo, hi]))| format!(
+                    "{name} = {} in [{lo:.6}, {hi:.6}]",
+                    spec.expr.as_deref().unwrap_or(name)
+                ))
+                .collect::<Vec<_>>()
+                .join(", "),
+            front.model.r(),
+            match &sector.membership_rate_bound {
+                Ok(phi) => format!("membership rates |ḣ| ≤ {phi:.4} 1/s there for |u| within u_max"),
+                Err(why) => format!("no membership-rate bound: {why}"),
+            }
+        ),
         Some(sector) => format!(
             "{named}, proven in [{:.6}, {:.6}] on the region {:?} by interval arithmetic (sector nonlinearity, METHOD.md §11; {})",
             p.domain[0],
@@ -1350,7 +1450,11 @@ pub fn html(case: &Case, p: &TsPipeline, svgs: &[(String, String)]) -> String {
         format!("sensors: {}", sec.sensor_names(model.p()).iter().map(Named::column).collect::<Vec<_>>().join(", ")),
         format!("disturbances: {}", sec.disturbance_names(model.nd()).iter().map(Named::column).collect::<Vec<_>>().join(", ")),
         format!("premise: {}", premise_statement(front, d)),
-        format!("rules: {}; memberships: {}", model.r(), serde_json::to_string(&sec.memberships).unwrap_or_default()),
+        if sec.grid.is_empty() {
+            format!("rules: {}; memberships: {}", model.r(), serde_json::to_string(&sec.memberships).unwrap_or_default())
+        } else {
+            format!("rules: {} (the grid of {} premises' sets, premise 1 varying fastest); sets per premise: {}", model.r(), sec.grid.len(), serde_json::to_string(&sec.grid.iter().map(|(_, sets)| sets).collect::<Vec<_>>()).unwrap_or_default())
+        },
         match (&front.equations, equation_mismatch(front)) {
             (Some(_), Some(m)) => format!("simulated plant: the nonlinear equations of [ts.equations]; {m}"),
             _ => "simulated plant: the T–S model itself (no [ts.equations], or [simulation] plant = \"ts\": the runs test the observer and the law, not the model's error)".to_string(),

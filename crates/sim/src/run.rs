@@ -27,6 +27,45 @@ pub struct TsPlant<'a, P: PremiseMap> {
     pub premise: &'a P,
 }
 
+/// The rule weights at `(x, u)` into `mu`: of the one premise, or of every premise of a grid
+/// rule base (no allocation).
+fn weights_of(
+    premise: &impl PremiseMap,
+    rules: &tsmodel::RuleBase,
+    x: &[f64],
+    u: &[f64],
+    mu: &mut [f64],
+) -> Result<(), tsmodel::TsError> {
+    let count = premise.premise_count();
+    if count <= 1 && rules.premises() == 1 {
+        return rules.weights_into(premise.premise(x, u), mu);
+    }
+    let mut z = [0.0; tsmodel::MAX_GRID_PREMISES];
+    if count != rules.premises() || count > z.len() {
+        return Err(tsmodel::TsError::Membership {
+            what: "premise map".into(),
+            why: format!("{count} premises for a rule base of {}", rules.premises()),
+        });
+    }
+    premise.premises_into(x, u, &mut z[..count]);
+    rules.weights_at(&z[..count], mu)
+}
+
+/// The premises 2 … p at `(x, u)` (premise 1 is `premise true`/`premise est`), as the trace
+/// columns `premise k true`/`premise k est` hold them.
+fn extra_premises(
+    premise: &impl PremiseMap,
+    x: &[f64],
+    u: &[f64],
+) -> ([f64; tsmodel::MAX_GRID_PREMISES], usize) {
+    let mut z = [0.0; tsmodel::MAX_GRID_PREMISES];
+    let count = premise.premise_count().min(z.len());
+    if count > 1 {
+        premise.premises_into(x, u, &mut z[..count]);
+    }
+    (z, count)
+}
+
 /// Rules whose weights [`TsPlant`] keeps on the stack; a model with more rules is simulated
 /// just the same, with one small allocation per right-hand side.
 pub const TS_PLANT_STACK_RULES: usize = 8;
@@ -47,8 +86,7 @@ impl<P: PremiseMap> Plant for TsPlant<'_, P> {
             heap.resize(r, 0.0);
             &mut heap
         };
-        let xi = self.premise.premise(x, u);
-        if self.model.rules.weights_into(xi, mu).is_err() {
+        if weights_of(self.premise, &self.model.rules, x, u, mu).is_err() {
             dx.iter_mut().for_each(|v| *v = f64::NAN);
             return;
         }
@@ -689,11 +727,14 @@ fn sample<P: Plant, M: PremiseMap>(
     let r = rt.mu().len();
     let start = row.len();
     row.resize(start + r, 0.0);
-    if sys
-        .setup
-        .rules
-        .weights_into(xi_true, &mut row[start..])
-        .is_err()
+    if weights_of(
+        sys.setup.premise,
+        sys.setup.rules,
+        &w[..n],
+        &sys.u_tot,
+        &mut row[start..],
+    )
+    .is_err()
     {
         row[start..].iter_mut().for_each(|v| *v = f64::NAN);
     }
@@ -701,6 +742,12 @@ fn sample<P: Plant, M: PremiseMap>(
     let xi_est = sys.setup.premise.premise(&rt.xhat()[..n], &sys.u_tot);
     row.push(xi_true);
     row.push(xi_est);
+    let (z_true, count) = extra_premises(sys.setup.premise, &w[..n], &sys.u_tot);
+    let (z_est, _) = extra_premises(sys.setup.premise, &rt.xhat()[..n], &sys.u_tot);
+    for k in 1..count {
+        row.push(z_true[k]);
+        row.push(z_est[k]);
+    }
 }
 
 /// Runs one closed loop over the scenario and returns the sampled trace.
@@ -727,6 +774,20 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         )));
     }
     scenario.check_sensors(p)?;
+    let premises = setup.premise.premise_count();
+    if premises != setup.rules.premises() {
+        return Err(SimError::Design(format!(
+            "the premise map gives {premises} premises, the rule base has {}",
+            setup.rules.premises()
+        )));
+    }
+    // premises 2 … p get their own columns after `premise true`/`premise est`
+    let mut columns = columns;
+    for k in 2..=premises {
+        for side in ["true", "est"] {
+            columns.push(format!("premise {k} {side}"));
+        }
+    }
     let df_pinv = tsmodel::linalg::pseudo_inverse(setup.df)
         .ok_or_else(|| SimError::Design("D_f has no pseudo-inverse".into()))?;
     let mut sys = LoopSystem {

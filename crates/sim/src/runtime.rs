@@ -137,6 +137,8 @@ pub struct ObserverController {
     measured: Option<(Vec<usize>, Dense)>,
     /// x̂ with the measured states overwritten: where the premise is evaluated.
     x_premise: Vec<f64>,
+    /// The premises z_1 … z_p of a grid rule base (several premises).
+    z_premises: Vec<f64>,
 }
 
 impl ObserverController {
@@ -237,6 +239,7 @@ impl ObserverController {
             y_c: vec![0.0; p],
             measured,
             x_premise: vec![0.0; n],
+            z_premises: vec![0.0; rules.premises()],
         })
     }
 
@@ -342,17 +345,36 @@ impl ObserverController {
             }
         }
         // First premise with the known input alone, then with the known input plus that u.
-        let part = premise.state_part(&self.x_premise);
-        let xi = premise.premise_with(part, &self.x_premise, u_ext);
-        self.rules
-            .weights_into(xi, &mut self.mu)
-            .map_err(|e| SimError::Runtime(e.to_string()))?;
-        self.control(y, u_ext);
-        let xi = premise.premise_with(part, &self.x_premise, &self.u_tot);
-        self.rules
-            .weights_into(xi, &mut self.mu)
-            .map_err(|e| SimError::Runtime(e.to_string()))?;
-        self.control(y, u_ext);
+        if self.z_premises.len() > 1 {
+            // a grid rule base: every premise, twice as below
+            if premise.premise_count() != self.z_premises.len() {
+                return Err(SimError::Runtime(format!(
+                    "the premise map gives {} premises, the rule base has {}",
+                    premise.premise_count(),
+                    self.z_premises.len()
+                )));
+            }
+            for pass in 0..2 {
+                let u = if pass == 0 { u_ext } else { &self.u_tot };
+                premise.premises_into(&self.x_premise, u, &mut self.z_premises);
+                self.rules
+                    .weights_at(&self.z_premises, &mut self.mu)
+                    .map_err(|e| SimError::Runtime(e.to_string()))?;
+                self.control(y, u_ext);
+            }
+        } else {
+            let part = premise.state_part(&self.x_premise);
+            let xi = premise.premise_with(part, &self.x_premise, u_ext);
+            self.rules
+                .weights_into(xi, &mut self.mu)
+                .map_err(|e| SimError::Runtime(e.to_string()))?;
+            self.control(y, u_ext);
+            let xi = premise.premise_with(part, &self.x_premise, &self.u_tot);
+            self.rules
+                .weights_into(xi, &mut self.mu)
+                .map_err(|e| SimError::Runtime(e.to_string()))?;
+            self.control(y, u_ext);
+        }
         for v in zdot.iter_mut() {
             *v = 0.0;
         }

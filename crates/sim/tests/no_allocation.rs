@@ -102,4 +102,98 @@ fn evaluate_does_not_allocate() {
         after - before
     );
     assert!(zdot.iter().all(|v| v.is_finite()) && rt.u()[0].is_finite());
+
+    // a grid rule base of two premises (four rules): every premise evaluated, no allocation
+    // either (in the same test: the allocation counter is global to the process)
+    let a = [a1g(), a2g(), a1g(), a2g()];
+    let bs = vec![b4(); 4];
+    let plant4 = Plant::new(
+        a.to_vec(),
+        bs.clone(),
+        c.clone(),
+        DMatrix::from_row_slice(2, 1, &[0.0, 0.33]),
+        df.clone(),
+        None,
+    )
+    .unwrap();
+    let obs4 = design_observer(
+        &plant4,
+        &ObserverOptions {
+            structure: ObserverStructure::Injection,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let ctl4 = design_controller(
+        &a,
+        &bs,
+        &c,
+        &ControllerOptions {
+            decay: 0.1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let sector = |lo: f64, hi: f64| {
+        vec![
+            Membership::Sector {
+                lo,
+                hi,
+                upper: false,
+            },
+            Membership::Sector {
+                lo,
+                hi,
+                upper: true,
+            },
+        ]
+    };
+    let grid = RuleBase::grid(vec![sector(0.0, 1.0), sector(-1.0, 1.0)]).unwrap();
+    let mut rt4 =
+        ObserverController::new(&designed_law(&obs4, &ctl4), &grid, &df, Law::Ftc).unwrap();
+    rt4.evaluate(&TwoPremises, &z, &y, &u_ext, &mut zdot)
+        .unwrap();
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for k in 0..1000 {
+        let u = [0.02 * (k as f64 * 0.01).sin()];
+        rt4.evaluate(&TwoPremises, &z, &y, &u, &mut zdot).unwrap();
+    }
+    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    assert_eq!(
+        after - before,
+        0,
+        "evaluate (grid) allocated {} times",
+        after - before
+    );
+    let mu = rt4.mu();
+    assert!((mu.iter().sum::<f64>() - 1.0).abs() < 1e-14 && mu.iter().all(|&v| v >= 0.0));
+    // a premise map that gives one premise for a grid of two is refused, not misread
+    assert!(rt4.evaluate(&Slip, &z, &y, &u_ext, &mut zdot).is_err());
+}
+
+fn a1g() -> DMatrix<f64> {
+    DMatrix::from_row_slice(2, 2, &[-3.0, -1.0, 1.0, -2.5])
+}
+
+fn a2g() -> DMatrix<f64> {
+    DMatrix::from_row_slice(2, 2, &[-0.6, -1.0, 0.7, -0.5])
+}
+
+fn b4() -> DMatrix<f64> {
+    DMatrix::from_row_slice(2, 1, &[0.3, 3.5])
+}
+
+/// z = (|x_1 − u| clamped into [0, 1], x_2): two premises for a grid rule base.
+struct TwoPremises;
+impl PremiseMap for TwoPremises {
+    fn premise(&self, x: &[f64], u: &[f64]) -> f64 {
+        (u[0] - x[0]).abs().min(1.0)
+    }
+    fn premise_count(&self) -> usize {
+        2
+    }
+    fn premises_into(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
+        out[0] = self.premise(x, u);
+        out[1] = x[1];
+    }
 }

@@ -570,18 +570,18 @@ fn run(cli: Cli) -> Result<(), Error> {
             action: Some(CampaignAction::Merge { inputs, out }),
             ..
         } => {
-            let shards = campaign::read_shards(&inputs)?;
+            let shards = ts_case::read_campaign_shards(&inputs)?;
             let dir = out
                 .or_else(|| inputs.first().filter(|p| p.is_dir()).cloned())
                 .unwrap_or_else(|| PathBuf::from("."));
             let (runs, pass) = match shards {
-                campaign::Shards::Vehicle(shards) => {
+                ts_case::CampaignShards::Vehicle(shards) => {
                     let merged = campaign::merge(shards)?;
                     let dir = output::out_dir(Some(dir.clone()), "", overwrite)?;
                     output::write_campaign(&dir, &merged)?;
                     (merged.records.len(), campaign::pass_rate_line(&merged))
                 }
-                campaign::Shards::Ts(shards) => {
+                ts_case::CampaignShards::Ts(shards) => {
                     let merged = ts_case::merge_ts(shards)?;
                     let dir = output::out_dir(Some(dir.clone()), "", overwrite)?;
                     output::write_ts_campaign(&dir, &merged)?;

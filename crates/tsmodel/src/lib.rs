@@ -17,10 +17,11 @@ pub mod rows;
 pub mod sector;
 
 pub use error::TsError;
-pub use membership::{CompiledRules, Membership, RuleBase};
+pub use membership::{CompiledRules, Membership, RuleBase, MAX_GRID_PREMISES};
 pub use model::TsModel;
 
-/// A premise map `ξ = φ(x, u)` of a plant: the scalar the memberships are evaluated at.
+/// A premise map `ξ = φ(x, u)` of a plant: the scalar the memberships are evaluated at (or,
+/// for a grid rule base, the premises `z_1 … z_p`, [`PremiseMap::premises_into`]).
 /// Implemented by plant crates (the vehicle: `|α_f(x, δ)|`); evaluated with the true state by the
 /// plant and with the estimate by the observer.
 pub trait PremiseMap {
@@ -39,5 +40,18 @@ pub trait PremiseMap {
     #[inline]
     fn premise_with(&self, _part: f64, x: &[f64], u: &[f64]) -> f64 {
         self.premise(x, u)
+    }
+
+    /// Number of premises p (a grid [`RuleBase`] of p premises needs all of them). Default 1.
+    #[inline]
+    fn premise_count(&self) -> usize {
+        1
+    }
+
+    /// Every premise `z_k(x, u)` into `out` (length [`PremiseMap::premise_count`]); the first
+    /// is [`PremiseMap::premise`]. Default: that one.
+    #[inline]
+    fn premises_into(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
+        out[0] = self.premise(x, u);
     }
 }

@@ -220,29 +220,54 @@ impl Membership {
     }
 }
 
-/// The rule base of a scalar premise: rule i fires with `μ_i(x) = Δ_i(x) / Σ_k Δ_k(x)`.
-/// Deserialisation goes through [`RuleBase::new`].
+/// The rule base: of a scalar premise, rule i fires with `μ_i(ξ) = Δ_i(ξ) / Σ_k Δ_k(ξ)`; of
+/// several premises `z = (z_1, …, z_p)` (Tanaka & Wang 2001, §2.2: "IF z_1 is M_1^{i_1} and …
+/// and z_p is M_p^{i_p}"), the rules are the grid of the premises' fuzzy sets and
+/// `μ_c(z) = Π_k μ_k^{i_k}(z_k)` with each premise's weights normalised, rule `c = Σ_k i_k
+/// Π_{l<k} r_l` (premise 1 varies fastest: with two sets per premise, bit k of c is premise k's
+/// second set, the corner order of `sector::SectorModel`). Since `Σ_c Π_k μ_k^{i_k} = Π_k Σ_i
+/// μ_k^i = 1`, the product is normalised as it stands. Deserialisation goes through
+/// [`RuleBase::new`] or [`RuleBase::grid`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "RuleBaseRaw")]
 pub struct RuleBase {
-    /// One membership function per rule.
+    /// One membership function per rule (one premise); empty for a grid.
     pub memberships: Vec<Membership>,
+    /// The fuzzy sets of each premise, for several premises (empty: one premise).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub grid: Vec<Vec<Membership>>,
 }
 
 /// Mirror of [`RuleBase`] as written in a file, before [`RuleBase::new`].
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RuleBaseRaw {
+    #[serde(default)]
     memberships: Vec<Membership>,
+    #[serde(default)]
+    grid: Vec<Vec<Membership>>,
 }
 
 impl TryFrom<RuleBaseRaw> for RuleBase {
     type Error = TsError;
 
     fn try_from(raw: RuleBaseRaw) -> Result<Self, TsError> {
-        RuleBase::new(raw.memberships)
+        match (raw.memberships.is_empty(), raw.grid.is_empty()) {
+            (_, true) => RuleBase::new(raw.memberships),
+            (true, false) => RuleBase::grid(raw.grid),
+            (false, false) => Err(TsError::Membership {
+                what: "rule base".into(),
+                why: "memberships (one premise) and grid (several) are both given".into(),
+            }),
+        }
     }
 }
+
+/// Largest number of rules of a grid rule base (as `sector::MAX_PREMISES` allows).
+pub const MAX_GRID_RULES: usize = 1024;
+
+/// Largest number of premises of a grid rule base.
+pub const MAX_GRID_PREMISES: usize = 10;
 
 impl RuleBase {
     /// Validates every membership.
@@ -256,12 +281,71 @@ impl RuleBase {
         for (i, m) in memberships.iter().enumerate() {
             m.validate(&format!("rule {}", i + 1))?;
         }
-        Ok(Self { memberships })
+        Ok(Self {
+            memberships,
+            grid: Vec::new(),
+        })
+    }
+
+    /// The grid rule base of several premises, one list of fuzzy sets per premise, every
+    /// membership validated. One premise gives the plain rule base of [`RuleBase::new`].
+    pub fn grid(sets: Vec<Vec<Membership>>) -> Result<Self, TsError> {
+        if sets.len() <= 1 {
+            return Self::new(sets.into_iter().next().unwrap_or_default());
+        }
+        if sets.len() > MAX_GRID_PREMISES {
+            return Err(TsError::Membership {
+                what: "rule base".into(),
+                why: format!("{} premises, at most {MAX_GRID_PREMISES}", sets.len()),
+            });
+        }
+        let mut rules = 1usize;
+        for (k, set) in sets.iter().enumerate() {
+            if set.is_empty() {
+                return Err(TsError::Membership {
+                    what: format!("premise {}", k + 1),
+                    why: "no fuzzy sets".into(),
+                });
+            }
+            for (i, m) in set.iter().enumerate() {
+                m.validate(&format!("premise {}, set {}", k + 1, i + 1))?;
+            }
+            rules = rules.saturating_mul(set.len());
+        }
+        if rules > MAX_GRID_RULES {
+            return Err(TsError::Membership {
+                what: "rule base".into(),
+                why: format!("{rules} rules, at most {MAX_GRID_RULES}"),
+            });
+        }
+        Ok(Self {
+            memberships: Vec::new(),
+            grid: sets,
+        })
+    }
+
+    /// Number of premises p.
+    pub fn premises(&self) -> usize {
+        self.grid.len().max(1)
     }
 
     /// Number of rules r.
     pub fn rules(&self) -> usize {
-        self.memberships.len()
+        if self.grid.is_empty() {
+            self.memberships.len()
+        } else {
+            self.grid.iter().map(Vec::len).product()
+        }
+    }
+
+    /// Normalised weights `μ_c(z)` of the premises `z` (length [`RuleBase::premises`]) into
+    /// `out` (length r), no allocation; an error when no set of some premise fires.
+    pub fn weights_at(&self, z: &[f64], out: &mut [f64]) -> Result<(), TsError> {
+        if self.grid.is_empty() {
+            return self.weights_into(z[0], out);
+        }
+        debug_assert_eq!(z.len(), self.grid.len());
+        grid_weights(&self.grid, z, out, |m, x| m.grade(x))
     }
 
     /// A proven enclosure `[min, max]` of every normalised weight `μ_i(x)` for `x ∈ [lo, hi]`
@@ -269,6 +353,9 @@ impl RuleBase {
     /// `μ_i ∈ [l_i / (l_i + Σ_{j≠i} u_j), u_i / (u_i + Σ_{j≠i} l_j)]`). `None` when the
     /// grades can all vanish on a piece (the weights are then undefined there).
     pub fn weight_enclosure(&self, lo: f64, hi: f64, pieces: usize) -> Option<Vec<[f64; 2]>> {
+        if !self.grid.is_empty() {
+            return None; // of one premise only
+        }
         let pieces = pieces.max(1);
         let r = self.rules();
         let mut out = vec![[f64::INFINITY, f64::NEG_INFINITY]; r];
@@ -313,8 +400,12 @@ impl RuleBase {
     /// Normalised weights `μ_i(x)` written into `out` (length r), no allocation; they satisfy
     /// the convex-sum property (12). If every grade is zero (x outside all supports) the
     /// nearest-by-grade rule cannot be chosen, so an error is returned.
+    /// Of one premise only: a grid rule base is refused (use [`RuleBase::weights_at`]).
     #[inline]
     pub fn weights_into(&self, x: f64, out: &mut [f64]) -> Result<(), TsError> {
+        if !self.grid.is_empty() {
+            return Err(one_value_for_a_grid(self.grid.len()));
+        }
         debug_assert_eq!(out.len(), self.memberships.len());
         let mut total = 0.0;
         for (o, m) in out.iter_mut().zip(&self.memberships) {
@@ -338,6 +429,49 @@ impl RuleBase {
     }
 }
 
+/// The error of a one-premise evaluation on a grid rule base of `premises` premises.
+fn one_value_for_a_grid(premises: usize) -> TsError {
+    TsError::Membership {
+        what: "rule base".into(),
+        why: format!(
+            "{premises} premises: the weights need every premise (weights_at), not one value"
+        ),
+    }
+}
+
+/// The weights of a grid rule base ([`RuleBase`]): each premise's grades and their total, then
+/// per rule the product of the normalised grades; `grade` evaluates one set at one premise.
+/// No allocation (the grades are evaluated again in the product, which is cheap for the
+/// sector sets a grid comes from and keeps the runtime allocation-free).
+#[inline]
+fn grid_weights<G>(
+    sets: &[Vec<G>],
+    z: &[f64],
+    out: &mut [f64],
+    grade: impl Fn(&G, f64) -> f64,
+) -> Result<(), TsError> {
+    // per premise 1 / Σ_i Δ_k^i(z_k) (RuleBase::grid admits at most MAX_GRID_PREMISES)
+    let mut inv_totals = [0.0f64; MAX_GRID_PREMISES];
+    for (k, set) in sets.iter().enumerate() {
+        let total: f64 = set.iter().map(|g| grade(g, z[k])).sum();
+        if !(total > 0.0 && total.is_finite()) {
+            return Err(TsError::NoRuleFires { premise: z[k] });
+        }
+        inv_totals[k] = 1.0 / total;
+    }
+    for (c, o) in out.iter_mut().enumerate() {
+        let mut rest = c;
+        let mut w = 1.0;
+        for (k, set) in sets.iter().enumerate() {
+            let i = rest % set.len();
+            rest /= set.len();
+            w *= grade(&set[i], z[k]) * inv_totals[k];
+        }
+        *o = w;
+    }
+    Ok(())
+}
+
 /// A rule base prepared for evaluation in a loop (the runtime evaluates the weights twice per
 /// right-hand side): a generalised bell keeps `1/a` and `2|b|`, so a grade costs one ln, one exp
 /// and one division; the weights are normalised with one division. Same values as
@@ -345,6 +479,8 @@ impl RuleBase {
 #[derive(Clone, Debug)]
 pub struct CompiledRules {
     grades: Vec<CompiledGrade>,
+    /// A grid rule base's sets, one list per premise (empty: one premise, `grades`).
+    grid: Vec<Vec<CompiledGrade>>,
 }
 
 #[derive(Clone, Debug)]
@@ -353,13 +489,28 @@ enum CompiledGrade {
     Other(Membership),
 }
 
+impl CompiledGrade {
+    #[inline]
+    fn grade(&self, x: f64) -> f64 {
+        match self {
+            CompiledGrade::Bell { c, inv_a, two_b } => {
+                let z = ((x - c) * inv_a).abs();
+                if z == 0.0 {
+                    1.0
+                } else {
+                    1.0 / (1.0 + (two_b * z.ln()).exp())
+                }
+            }
+            CompiledGrade::Other(m) => m.grade(x),
+        }
+    }
+}
+
 impl CompiledRules {
     /// Prepares a (validated) rule base.
     pub fn new(rules: &RuleBase) -> Self {
-        Self {
-            grades: rules
-                .memberships
-                .iter()
+        let compile = |set: &[Membership]| -> Vec<CompiledGrade> {
+            set.iter()
                 .map(|m| match *m {
                     Membership::GeneralizedBell { a, b, c } => CompiledGrade::Bell {
                         c,
@@ -368,31 +519,47 @@ impl CompiledRules {
                     },
                     other => CompiledGrade::Other(other),
                 })
-                .collect(),
+                .collect()
+        };
+        Self {
+            grades: compile(&rules.memberships),
+            grid: rules.grid.iter().map(|set| compile(set)).collect(),
         }
     }
 
     /// Number of rules.
     pub fn rules(&self) -> usize {
-        self.grades.len()
+        if self.grid.is_empty() {
+            self.grades.len()
+        } else {
+            self.grid.iter().map(Vec::len).product()
+        }
+    }
+
+    /// Number of premises.
+    pub fn premises(&self) -> usize {
+        self.grid.len().max(1)
+    }
+
+    /// Normalised weights of the premises `z` into `out`, as [`RuleBase::weights_at`].
+    #[inline]
+    pub fn weights_at(&self, z: &[f64], out: &mut [f64]) -> Result<(), TsError> {
+        if self.grid.is_empty() {
+            return self.weights_into(z[0], out);
+        }
+        grid_weights(&self.grid, z, out, CompiledGrade::grade)
     }
 
     /// Normalised weights `μ_i(x)` into `out` (12); an error when no rule fires.
+    /// Of one premise (a grid rule base gives an error, as [`RuleBase::weights_into`]).
     #[inline]
     pub fn weights_into(&self, x: f64, out: &mut [f64]) -> Result<(), TsError> {
+        if !self.grid.is_empty() {
+            return Err(one_value_for_a_grid(self.grid.len()));
+        }
         let mut total = 0.0;
         for (o, g) in out.iter_mut().zip(&self.grades) {
-            *o = match g {
-                CompiledGrade::Bell { c, inv_a, two_b } => {
-                    let z = ((x - c) * inv_a).abs();
-                    if z == 0.0 {
-                        1.0
-                    } else {
-                        1.0 / (1.0 + (two_b * z.ln()).exp())
-                    }
-                }
-                CompiledGrade::Other(m) => m.grade(x),
-            };
+            *o = g.grade(x);
             total += *o;
         }
         if !(total > 0.0 && total.is_finite()) {

@@ -1,7 +1,8 @@
 //! `[ts]`: a researcher's own T–S model as the plant (issue 18, item 0). The section holds the
 //! rule matrices `A_i, B_i`, the common `C`, `B_d`, `D_f` of METHOD.md §1, the memberships of one
 //! scalar premise that is a state (or its absolute value), the premise's validity domain and an
-//! optional campaign over perturbed matrices. The T–S model itself is the simulated plant; the
+//! optional campaign over perturbed matrices — or, with `[ts.sector]`, a model derived from the
+//! equations with one premise or several (the grid of their corners, METHOD.md §11). The T–S model itself is the simulated plant; the
 //! design goes through the same stages as the vehicle's (`design::design_back_end`).
 //!
 //! ```toml
@@ -84,6 +85,9 @@ pub struct StatePremise {
     pub abs: bool,
     /// ξ as an expression of the states (`premise.expr`), overriding `index` and `abs`.
     pub expr: Option<std::sync::Arc<tsmodel::interval::Expression>>,
+    /// Premises 2 … p of a `[ts.sector]` case with several premises (its rules are the grid of
+    /// their sector pairs), each an expression of the states.
+    pub more: Vec<std::sync::Arc<tsmodel::interval::Expression>>,
 }
 
 impl tsmodel::PremiseMap for StatePremise {
@@ -98,6 +102,19 @@ impl tsmodel::PremiseMap for StatePremise {
             v.abs()
         } else {
             v
+        }
+    }
+
+    #[inline]
+    fn premise_count(&self) -> usize {
+        1 + self.more.len()
+    }
+
+    #[inline]
+    fn premises_into(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
+        out[0] = self.premise(x, u);
+        for (o, e) in out[1..].iter_mut().zip(&self.more) {
+            *o = e.eval(x).unwrap_or(f64::NAN);
         }
     }
 }
@@ -178,6 +195,11 @@ pub struct TsSection {
     /// What the sector construction proved and checked (set by [`TsSection::derive_sector`]).
     #[serde(skip)]
     pub sector_summary: Option<SectorSummary>,
+    /// Premises 2 … p of a `[ts.sector]` case with several premises and the fuzzy sets of every
+    /// premise (set by [`TsSection::derive_sector`]; `premise` is premise 1): the rules are the
+    /// grid of the sets (`tsmodel::RuleBase::grid`). Empty for one premise.
+    #[serde(skip)]
+    pub grid: Vec<(PremiseSpec, Vec<Membership>)>,
     /// The rules' `A_k`, `B_k` by linearising `[ts.equations]` at one operating point per
     /// membership (METHOD.md §11b) instead of writing `A` and `B`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -207,14 +229,19 @@ pub struct TsEquations {
     pub dx: Vec<String>,
 }
 
-/// `[ts.sector]`: the plant in quasi-LPV form `ẋ = A(z) x + B(z) u + B_d d` with one premise
-/// `z = φ(x)` on a box of the states (METHOD.md §11). Every formula may use the parameters of
+/// `[ts.sector]`: the plant in quasi-LPV form `ẋ = A(z) x + B(z) u + B_d d` with premises
+/// `z_k = φ_k(x)` (one, or up to ten) on a box of the states (METHOD.md §11). Every formula may use the parameters of
 /// `[ts.equations]`, which the section requires: the construction is checked against them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TsSector {
-    /// The premise: `{ name, expr }`, an expression of the states.
-    pub premise: SectorPremise,
+    /// The premise: `{ name, expr }`, an expression of the states (one premise: 2 rules).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub premise: Option<SectorPremise>,
+    /// Several premises instead of `premise`: `[{ name, expr }, …]`; the rules are the `2^p`
+    /// corners of their bounds (Tanaka & Wang 2001, §2.2), premise 1 varying fastest.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub premises: Vec<SectorPremise>,
     /// The validity region: `[lo, hi]` per state, containing the equilibrium 0.
     pub region: Vec<[f64; 2]>,
     /// `A(z)`: n × n expressions of the premise and the parameters.
@@ -230,6 +257,23 @@ pub struct TsSector {
 
 fn default_u_max() -> f64 {
     1.0
+}
+
+impl TsSector {
+    /// The premises, `premise` or `premises` (exactly one of them given).
+    ///
+    /// # Errors
+    /// A sentence saying which keys are wrong.
+    pub fn premise_list(&self) -> Result<Vec<SectorPremise>, String> {
+        match (&self.premise, self.premises.is_empty()) {
+            (Some(p), true) => Ok(vec![p.clone()]),
+            (None, false) => Ok(self.premises.clone()),
+            (Some(_), false) => Err("give premise (one) or premises (several), not both".into()),
+            (None, true) => {
+                Err("needs premise = { name, expr } or premises = [{ name, expr }, …]".into())
+            }
+        }
+    }
 }
 
 /// The premise of `[ts.sector]`.
@@ -248,14 +292,22 @@ pub struct SectorPremise {
 /// What the sector construction of a `[ts.sector]` case proved and checked.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SectorSummary {
-    /// Proven bounds `[z̲, z̄]` of the premise on the region (interval arithmetic).
+    /// Proven bounds `[z̲, z̄]` of the (first) premise on the region (interval arithmetic).
     pub premise_bounds: [f64; 2],
+    /// Every premise with its proven bounds, in rule order (one entry for one premise).
+    pub premises: Vec<(String, [f64; 2])>,
     /// The region.
     pub region: Vec<[f64; 2]>,
     /// Worst `|f − A(z)x − B(z)u| / (1 + |f|)` on the samples (the rewriting).
     pub rewrite_error: f64,
     /// Worst `|A(z)x + B(z)u − Σ h_c (A_c x + B_c u)| / (1 + |f|)` (affinity in z).
     pub affine_error: f64,
+    /// Worst `|f − Σ μ_c(z(x)) (A_c x + B_c u)| / (1 + |f|)` of the model as the design and the
+    /// simulations use it (`[ts]`'s rule matrices, rule base and premise map, evaluated as
+    /// `sim::run::TsPlant` does) against `[ts.equations]`, on samples of the region: checks
+    /// the translation of the construction (the rule order of a grid above all), independently
+    /// of `tsmodel::sector`'s own weights.
+    pub assembled_error: f64,
     /// Samples of the check (plus the region's corners).
     pub samples: usize,
     /// `|ḣ_c| ≤ φ` on the region for `|u| ≤ u_max` and d = 0 (1/s), or why there is none.
@@ -419,7 +471,7 @@ impl TsSection {
                 format!("{} matrices for the {r} rules of A", self.b.len()),
             ));
         }
-        if self.memberships.len() != r {
+        if self.grid.is_empty() && self.memberships.len() != r {
             return Err(err(
                 origin,
                 "memberships",
@@ -522,6 +574,23 @@ impl TsSection {
                     p.state
                 ),
             ));
+        }
+        if !self.grid.is_empty() {
+            // [ts.sector] with several premises: each premise's sector pair sums to 1 on its
+            // proven bounds, so some rule fires wherever the states are in the region
+            let rules = RuleBase::grid(self.grid.iter().map(|(_, sets)| sets.clone()).collect())
+                .map_err(|e| err(origin, "memberships", e))?;
+            if rules.rules() != r {
+                return Err(err(
+                    origin,
+                    "A",
+                    format!(
+                        "{r} rule matrices for the {} rules of the premises' grid",
+                        rules.rules()
+                    ),
+                ));
+            }
+            return TsModel::new(a, b, c, bd, df, rules).map_err(|e| err(origin, "model", e));
         }
         let rules =
             RuleBase::new(self.memberships.clone()).map_err(|e| err(origin, "memberships", e))?;
@@ -644,10 +713,20 @@ impl TsSection {
             }
             None => None,
         };
+        let names: Vec<&str> = self.states.iter().map(|s| s.name.as_str()).collect();
+        let more = (self.grid.iter().skip(1))
+            .map(|(spec, _)| {
+                let text = spec.expr.as_deref().unwrap_or_default();
+                tsmodel::interval::Expression::parse("premise", text, &names)
+                    .map(std::sync::Arc::new)
+                    .map_err(|e| err(origin, "premise.expr", e))
+            })
+            .collect::<Result<_, _>>()?;
         Ok(StatePremise {
             index: self.premise.state.saturating_sub(1),
             abs: self.premise.abs,
             expr,
+            more,
         })
     }
 
@@ -702,11 +781,33 @@ impl TsSection {
                     .map(|d| (d.name, 0.0)),
             )
             .collect();
+        let list = sec.premise_list().map_err(|why| e("premise", why))?;
+        if list.len() > tsmodel::MAX_GRID_PREMISES {
+            return Err(e(
+                "premises",
+                format!(
+                    "{} premises, at most {} (2^{} rules)",
+                    list.len(),
+                    tsmodel::MAX_GRID_PREMISES,
+                    tsmodel::MAX_GRID_PREMISES
+                ),
+            ));
+        }
+        if list.iter().any(|p| p.measured != list[0].measured) {
+            return Err(e(
+                "premises",
+                "measured must be the same for every premise: the observer and the controller read all of them from the sensors or estimate all of them".into(),
+            ));
+        }
+        let premise_names: Vec<String> = list.iter().map(|p| p.name.clone()).collect();
         let lpv = tsmodel::sector::QuasiLpv {
             states: self.states.iter().map(|s| s.name.clone()).collect(),
             inputs: self.inputs.iter().map(|s| s.name.clone()).collect(),
             dynamics: eq.dx.clone(),
-            premises: vec![(sec.premise.name.clone(), sec.premise.expr.clone())],
+            premises: list
+                .iter()
+                .map(|p| (p.name.clone(), p.expr.clone()))
+                .collect(),
             a: sec.a.clone(),
             b: sec.b.clone(),
             constants,
@@ -730,8 +831,8 @@ impl TsSection {
             return Err(e(
                 "A",
                 format!(
-                    "an entry of A(z) or B(z) is not affine in {}: the two corner models miss it by {affine:.2e} (relative)",
-                    sec.premise.name
+                    "an entry of A(z) or B(z) is not affine in {}: the corner models miss it by {affine:.2e} (relative)",
+                    premise_names.join(", ")
                 ),
             ));
         }
@@ -747,42 +848,124 @@ impl TsSection {
             .membership_rate_bound(&u_box)
             .map(|(phi, _)| phi)
             .map_err(|er| er.to_string());
-        let z = model.premise_bounds[0];
         self.a = model.a.iter().map(matrix_rows).collect();
         self.b = model.b.iter().map(matrix_rows).collect();
-        self.memberships = vec![
-            Membership::Sector {
-                lo: z.lo,
-                hi: z.hi,
-                upper: false,
-            },
-            Membership::Sector {
-                lo: z.lo,
-                hi: z.hi,
-                upper: true,
-            },
-        ];
         let names: Vec<&str> = self.states.iter().map(|s| s.name.as_str()).collect();
-        let premise = tsmodel::interval::Expression::parse("premise", &sec.premise.expr, &names)
-            .map_err(|er| e("premise.expr", er.to_string()))?;
-        let first_state = (0..names.len()).find(|&j| premise.uses(j)).unwrap_or(0);
-        self.premise = PremiseSpec {
-            name: sec.premise.name.clone(),
-            state: first_state + 1,
-            expr: Some(sec.premise.expr.clone()),
-            abs: false,
-            measured: sec.premise.measured,
-            domain: [z.lo, z.hi],
-        };
+        let mut specs = Vec::new();
+        for (k, p) in list.iter().enumerate() {
+            let z = model.premise_bounds[k];
+            let premise = tsmodel::interval::Expression::parse("premise", &p.expr, &names)
+                .map_err(|er| e("premise.expr", er.to_string()))?;
+            let first_state = (0..names.len()).find(|&j| premise.uses(j)).unwrap_or(0);
+            let sets = vec![
+                Membership::Sector {
+                    lo: z.lo,
+                    hi: z.hi,
+                    upper: false,
+                },
+                Membership::Sector {
+                    lo: z.lo,
+                    hi: z.hi,
+                    upper: true,
+                },
+            ];
+            let spec = PremiseSpec {
+                name: p.name.clone(),
+                state: first_state + 1,
+                expr: Some(p.expr.clone()),
+                abs: false,
+                measured: p.measured,
+                domain: [z.lo, z.hi],
+            };
+            specs.push((spec, sets));
+        }
+        let z = model.premise_bounds[0];
+        self.premise = specs[0].0.clone();
+        if specs.len() == 1 {
+            self.memberships = specs[0].1.clone();
+        } else {
+            self.grid = specs;
+        }
         self.sector_summary = Some(SectorSummary {
             premise_bounds: [z.lo, z.hi],
+            premises: (premise_names.iter().zip(&model.premise_bounds))
+                .map(|(n, b)| (n.clone(), [b.lo, b.hi]))
+                .collect(),
             region: sec.region.clone(),
             rewrite_error: rewrite,
             affine_error: affine,
+            assembled_error: f64::NAN,
             samples,
             membership_rate_bound: rate,
         });
+        let assembled = self.assembled_error(origin, &sec.region, sec.u_max, samples)?;
+        if assembled.is_nan() || assembled > SECTOR_TOLERANCE {
+            return Err(e(
+                "",
+                format!(
+                    "the T–S model as assembled (rule matrices, rule base, premise map) differs from [ts.equations] by {assembled:.2e} (relative) on the region, although the construction is exact: an internal error, please report it"
+                ),
+            ));
+        }
+        if let Some(summary) = &mut self.sector_summary {
+            summary.assembled_error = assembled;
+        }
         Ok(())
+    }
+
+    /// Worst relative mismatch `|f − f_TS| / (1 + |f|)` of the section's model (as
+    /// `sim::run::TsPlant` evaluates it) against `[ts.equations]` on `samples` uniform samples
+    /// of `region` plus its corners (up to 2^12), inputs uniform in `[−u_max, u_max]`, d = 0.
+    fn assembled_error(
+        &self,
+        origin: &str,
+        region: &[[f64; 2]],
+        u_max: f64,
+        samples: usize,
+    ) -> Result<f64, Error> {
+        use rand::{Rng, SeedableRng};
+        use sim::run::Plant as _;
+        let model = self.model(origin)?;
+        let premise = self.premise_map(origin)?;
+        let Some(eq) = self.equation_plant(origin)? else {
+            return Ok(0.0);
+        };
+        let ts = sim::run::TsPlant {
+            model: &model,
+            premise: &premise,
+        };
+        let (n, m, nd) = (model.n(), model.m(), model.nd());
+        let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+        let corners = 1usize << n.min(12);
+        let (mut x, mut u, d) = (vec![0.0; n], vec![0.0; m], vec![0.0; nd]);
+        let (mut f, mut g) = (vec![0.0; n], vec![0.0; n]);
+        let mut worst = 0.0f64;
+        for k in 0..samples + corners {
+            for (j, (xj, [lo, hi])) in x.iter_mut().zip(region).enumerate() {
+                *xj = if k < samples {
+                    rng.random_range(*lo..=*hi)
+                } else if (k - samples) >> j & 1 == 1 {
+                    *hi
+                } else {
+                    *lo
+                };
+            }
+            for uk in &mut u {
+                *uk = rng.random_range(-u_max..=u_max);
+            }
+            eq.derivative(&x, &u, &d, &mut f);
+            ts.derivative(&x, &u, &d, &mut g);
+            for (fi, gi) in f.iter().zip(&g) {
+                // NaN (no rule fires, a formula undefined) counts as the worst
+                let e = (fi - gi).abs() / (1.0 + fi.abs());
+                worst = if e.is_nan() {
+                    f64::INFINITY
+                } else {
+                    worst.max(e)
+                };
+            }
+        }
+        Ok(worst)
     }
 
     /// Derives `A` and `B` of a `[ts.linearization]` case (METHOD.md §11b): the equations of
@@ -955,14 +1138,17 @@ impl TsSection {
         Ok(())
     }
 
-    /// The states the premise uses (0-based): those of `premise.expr`, or `premise.state`.
+    /// The states the premise uses (0-based): those of `premise.expr` (and of premises 2 … p
+    /// of a grid), or `premise.state`.
     ///
     /// # Errors
     /// As [`TsSection::premise_map`].
     pub fn premise_states(&self, origin: &str) -> Result<Vec<usize>, Error> {
         let map = self.premise_map(origin)?;
         Ok(match &map.expr {
-            Some(expr) => (0..self.states.len()).filter(|&j| expr.uses(j)).collect(),
+            Some(expr) => (0..self.states.len())
+                .filter(|&j| expr.uses(j) || map.more.iter().any(|e| e.uses(j)))
+                .collect(),
             None => vec![map.index],
         })
     }
