@@ -214,7 +214,9 @@ pub struct RunRecord {
     pub noftc: LawMetrics,
     /// u = 0 (with faults, which cannot act on it).
     pub open_loop: LawMetrics,
-    /// Worst ratio of an FTC metric to its pass limit (> 1: failed); ranks the worst runs.
+    /// Worst ratio of an FTC metric to its pass limit (> 1: failed; ∞ when the FTC run's
+    /// simulation failed, written `"inf"`); ranks the worst runs.
+    #[serde(with = "crate::json_float")]
     pub ftc_severity: f64,
     /// Whether the run lies inside the design's certified budget (METHOD.md §8b): its plant in
     /// the design's range, the scenario's initial state, and the peaks of the driver's steer and

@@ -230,9 +230,10 @@ pub struct TsRun {
     pub max_abs_state: Vec<f64>,
     /// |x_k(T)| per state.
     pub final_abs_state: Vec<f64>,
-    /// max of the true premise.
+    /// max of the true premise (premise 1 of several: the others are bounded on the region,
+    /// which `leaves_domain` checks).
     pub max_premise: f64,
-    /// min of the true premise.
+    /// min of the true premise (premise 1 of several).
     pub min_premise: f64,
     /// The true premise left `premise.domain`, or (a `[ts.sector]` case) a state left the
     /// region: the T–S model (and the certificate) says nothing about the plant on that stretch.
@@ -626,6 +627,8 @@ pub struct TsCampaignResult {
     pub case: String,
     /// Where the case came from (a file or an embedded name), as the replay command needs it.
     pub case_source: String,
+    /// [`case_fingerprint`] of the case the runs were designed and simulated from.
+    pub fingerprint: String,
     /// The settings (the case's `[ts.campaign]` with the runs and seed in force; `runs` is the
     /// campaign's total, of which a shard holds its share).
     pub settings: TsCampaign,
@@ -653,6 +656,48 @@ fn pass_rates(records: &[TsCampaignRecord]) -> BTreeMap<String, f64> {
 /// The laws a campaign run simulates.
 pub const CAMPAIGN_LAWS: [&str; 4] = ["ftc_faults", "ftc_faultfree", "noftc_faults", "open_loop"];
 
+/// [`CAMPAIGN_LAWS`] in the order of a record's maps (sorted).
+const CAMPAIGN_LAWS_SORTED: [&str; 4] =
+    ["ftc_faultfree", "ftc_faults", "noftc_faults", "open_loop"];
+
+/// A fingerprint of what a `[ts]` campaign's runs depend on besides their index and seed: the
+/// case as read (every section: model, equations, controller, observer, scenario, campaign)
+/// and the tsftc version, by FNV-1a 64 of its JSON (stable across platforms and builds, unlike
+/// the standard hasher). Shards merge only with equal fingerprints: a shard designed from an
+/// edited case file or by another version is another campaign.
+pub fn case_fingerprint(case: &Case) -> String {
+    let text = serde_json::to_string(case).unwrap_or_default() + env!("CARGO_PKG_VERSION");
+    let hash = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{hash:016x}")
+}
+
+/// The runs of shard `(K, M)` of a `[ts]` campaign of `runs` runs, or why it holds none:
+/// checked before any design work.
+///
+/// # Errors
+/// [`Error::Input`] for `M = 0`, `K ≥ M` or a shard without runs (`K ≥ runs`).
+pub fn shard_runs(case: &Case, runs: usize, shard: (usize, usize)) -> Result<Vec<usize>, Error> {
+    let (k, m) = shard;
+    if m == 0 || k >= m || k >= runs {
+        return Err(Error::Input(format!(
+            "case '{}': shard {k}/{m} of {runs} runs holds no run (K < M and K < runs)",
+            case.name
+        )));
+    }
+    Ok((k..runs).step_by(m).collect())
+}
+
+/// The run count of a `[ts]` campaign: `runs`, or the case's `[ts.campaign] runs`.
+pub fn ts_campaign_runs(case: &Case, runs: Option<usize>) -> usize {
+    runs.unwrap_or_else(|| {
+        (case.ts.as_ref())
+            .and_then(|t| t.campaign.as_ref())
+            .map_or(TsCampaign::default().runs, |c| c.runs)
+    })
+}
+
 /// Monte Carlo runs of the fixed design on perturbed T–S plants (`[ts.campaign]`), the runs of
 /// `shard = (K, M)` only (index mod M = K; `(0, 1)`: all): each run
 /// multiplies every entry of every `A_i`, `B_i` by `1 + ε`, ε ~ U(−ρ, ρ), scales `x0` and
@@ -678,13 +723,7 @@ pub fn run_ts_campaign(
     use rayon::prelude::*;
     let settings = campaign_settings(case, front, runs, seed)?;
     let (k, m) = shard;
-    let indices: Vec<usize> = (0..settings.runs).filter(|i| i % m.max(1) == k).collect();
-    if m == 0 || k >= m || indices.is_empty() {
-        return Err(Error::Input(format!(
-            "case '{}': shard {k}/{m} of {} runs holds no run (K < M ≤ runs)",
-            case.name, settings.runs
-        )));
-    }
+    let indices = shard_runs(case, settings.runs, shard)?;
     let t0 = std::time::Instant::now();
     progress.campaign_start(indices.len());
     let pool = rayon::ThreadPoolBuilder::new()
@@ -706,6 +745,7 @@ pub fn run_ts_campaign(
         kind: TS_CAMPAIGN_KIND.into(),
         case: case.name.clone(),
         case_source: case.source.clone(),
+        fingerprint: case_fingerprint(case),
         settings,
         shard: [k, m],
         pass_rate: pass_rates(&records),
@@ -762,12 +802,34 @@ pub fn read_campaign_shards(inputs: &[std::path::PathBuf]) -> Result<CampaignSha
                 what: "shard file",
                 source,
             };
-            let value: serde_json::Value = serde_json::from_str(&text).map_err(json)?;
-            if value.get("kind").and_then(|k| k.as_str()) == Some(TS_CAMPAIGN_KIND) {
-                ts.push(serde_json::from_value(value).map_err(json)?);
+            // the kind first (a vehicle shard has none), then the file as that kind, so that
+            // errors keep their line and column
+            #[derive(Deserialize)]
+            struct Kind {
+                kind: Option<String>,
+            }
+            let kind: Kind = serde_json::from_str(&text).map_err(json)?;
+            if kind.kind.as_deref() == Some(TS_CAMPAIGN_KIND) {
+                let shard: TsCampaignResult = serde_json::from_str(&text).map_err(json)?;
+                // every record must hold every law (runs.csv and the pass rates read them)
+                for r in &shard.records {
+                    let laws = |m: Vec<&String>| m.into_iter().eq(CAMPAIGN_LAWS_SORTED.iter());
+                    if !(laws(r.pass.keys().collect())
+                        && laws(r.final_ratio.keys().collect())
+                        && laws(r.leaves_domain.keys().collect()))
+                    {
+                        return Err(Error::Input(format!(
+                            "{}: run {}: pass, final_ratio and leaves_domain must each hold exactly the laws {}",
+                            f.display(),
+                            r.index,
+                            CAMPAIGN_LAWS.join(", ")
+                        )));
+                    }
+                }
+                ts.push(shard);
                 continue;
             }
-            let shard: crate::campaign::ShardFile = serde_json::from_value(value).map_err(json)?;
+            let shard: crate::campaign::ShardFile = serde_json::from_str(&text).map_err(json)?;
             // every record must carry the sampled parameters the figures and runs.csv read
             if let Some(r) = shard
                 .records
@@ -809,17 +871,25 @@ pub fn merge_ts(shards: Vec<TsCampaignResult>) -> Result<TsCampaignResult, Error
         .ok_or_else(|| Error::Input("merge: no shard files".into()))?
         .clone();
     let m = first.shard[1];
+    let runs = first.settings.runs;
+    crate::case::campaign::check_runs(runs).map_err(|why| Error::Input(format!("merge: {why}")))?;
+    if m == 0 || m > runs.max(1) {
+        return Err(Error::Input(format!(
+            "merge: shard {:?}: a split into {m} shards of {runs} runs",
+            first.shard
+        )));
+    }
     let mut seen = vec![false; m];
     let mut records = Vec::new();
     let mut seconds = 0.0;
     for s in &shards {
         if s.kind != TS_CAMPAIGN_KIND
             || s.case != first.case
-            || s.case_source != first.case_source
+            || s.fingerprint != first.fingerprint
             || s.settings != first.settings
         {
             return Err(Error::Input(format!(
-                "merge: shard {:?} is from another campaign (case '{}' from {}, or other [ts.campaign] settings, seed or runs)",
+                "merge: shard {:?} is from another campaign (case '{}' from {}: another case, an edited case file or another tsftc version, or other [ts.campaign] settings, seed or runs)",
                 s.shard, s.case, s.case_source
             )));
         }

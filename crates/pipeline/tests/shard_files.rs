@@ -25,13 +25,16 @@ fn a_vehicle_shard_with_a_failed_run_is_read_back_and_merged() {
     };
     let (mut a, b) = (shard(0), shard(1));
     // what run_one records for a law whose simulation failed
-    a.records[0].noftc = campaign::failed_metrics();
+    a.records[0].ftc = campaign::failed_metrics();
+    a.records[0].ftc_severity = f64::INFINITY;
+    a.records[1].noftc = campaign::failed_metrics();
     let dir = tempfile::tempdir().unwrap();
     for s in [&a, &b] {
         pipeline::output::write_shard(dir.path(), s).unwrap();
     }
     let text = std::fs::read_to_string(dir.path().join("shard-0-of-2.json")).unwrap();
     assert!(text.contains(r#""max_beta": "inf""#), "{text}");
+    assert!(text.contains(r#""ftc_severity": "inf""#), "{text}");
     let CampaignShards::Vehicle(read) =
         ts_case::read_campaign_shards(&[dir.path().to_path_buf()]).unwrap()
     else {
@@ -39,6 +42,7 @@ fn a_vehicle_shard_with_a_failed_run_is_read_back_and_merged() {
     };
     assert_eq!(read, vec![a.clone(), b.clone()], "read back to the bit");
     let merged = campaign::merge(read).unwrap();
-    assert_eq!(merged.records[0].noftc, a.records[0].noftc);
+    assert_eq!(merged.records[0].ftc, campaign::failed_metrics());
+    assert_eq!(merged.records[0].ftc_severity, f64::INFINITY);
     assert_eq!(merged, campaign::merge(vec![a, b]).unwrap());
 }

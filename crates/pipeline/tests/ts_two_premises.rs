@@ -2,13 +2,23 @@
 //! memberships"): a pendulum with quadratic damping, φ̈ = −(g/l) sin φ − c (1 + φ̇²) φ̇ + u + d,
 //! premises z1 = sinc φ and z2 = φ̇² on |φ| ≤ π/2, |φ̇| ≤ 3. Checked: the proven bounds against
 //! the exact ranges [2/π, 1] and [0, 9]; the model as designed and simulated against the
-//! equations; the runtime's weights against the closed-form product of the premises' grades;
+//! equations; the plant's and the runtime's weights against the closed-form product of the
+//! premises' grades (at the true and at the estimated premises);
 //! the design verified and the FTC law holding the nonlinear pendulum in the region.
 
 use pipeline::case::Case;
 use pipeline::ts_case;
 
 const CASE: &str = include_str!("two_premises.toml");
+
+/// The FTC run with faults.
+fn ftc_faults(sim: &ts_case::TsSimOutcome) -> &sim::run::Trace {
+    &sim.traces
+        .iter()
+        .find(|(n, _)| n == "ftc_faults")
+        .unwrap()
+        .1
+}
 
 #[test]
 fn two_premises_give_four_corner_rules_designed_verified_and_simulated() {
@@ -49,17 +59,46 @@ fn two_premises_give_four_corner_rules_designed_verified_and_simulated() {
         "the FTC certificate is not verified"
     );
     let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
-    let trace = &sim
-        .traces
-        .iter()
-        .find(|(n, _)| n == "ftc_faults")
-        .unwrap()
-        .1;
+    let trace = ftc_faults(&sim);
     let (p1, p2) = (trace.column("premise true"), trace.column("premise 2 true"));
     let (phi, phidot) = (trace.column("phi (rad)"), trace.column("phidot (rad/s)"));
     let mus: Vec<Vec<f64>> = (1..=4)
         .map(|c| trace.column(&format!("mu{c} true")))
         .collect();
+    // the runtime's weights (observer and controller) at its estimated premises
+    let (e1, e2) = (trace.column("premise est"), trace.column("premise 2 est"));
+    let mu_est: Vec<Vec<f64>> = (1..=4)
+        .map(|c| trace.column(&format!("mu{c} est")))
+        .collect();
+    let product = |a: f64, b: f64| {
+        let g1 = ((a - z1[0]) / (z1[1] - z1[0])).clamp(0.0, 1.0);
+        let g2 = ((b - z2[0]) / (z2[1] - z2[0])).clamp(0.0, 1.0);
+        [
+            (1.0 - g1) * (1.0 - g2),
+            g1 * (1.0 - g2),
+            (1.0 - g1) * g2,
+            g1 * g2,
+        ]
+    };
+    let (xhat, xhat_dot) = (
+        trace.column("phi (rad) est"),
+        trace.column("phidot (rad/s) est"),
+    );
+    for i in (0..e1.len()).step_by(7) {
+        let sinc = if xhat[i] == 0.0 {
+            1.0
+        } else {
+            xhat[i].sin() / xhat[i]
+        };
+        assert!((e1[i] - sinc).abs() < 1e-12 && (e2[i] - xhat_dot[i] * xhat_dot[i]).abs() < 1e-12);
+        let closed = product(e1[i], e2[i]);
+        for c in 0..4 {
+            assert!(
+                (mu_est[c][i] - closed[c]).abs() < 1e-12,
+                "sample {i} rule {c} (runtime)"
+            );
+        }
+    }
     for i in (0..p1.len()).step_by(7) {
         // the premises are the expressions of the true state, the weights their grades' product
         assert!(
@@ -121,4 +160,37 @@ fn the_premises_keys_are_checked() {
     );
     let e = Case::parse("c.toml", &none).unwrap_err().to_string();
     assert!(e.contains("needs premise"), "{e}");
+}
+
+/// Both premises measured (a second, fault-free rate sensor; METHOD.md §6a): the observer and
+/// the controller read the premises' states from the sensors, so their grid weights are the
+/// plant's to rounding along the whole faulty run.
+#[test]
+fn measured_premises_give_the_plants_weights_to_the_runtime() {
+    let text = CASE
+        .replace("C = [[1.0, 0.0], [0.0, 1.0]]", "C = [[1.0, 0.0], [0.0, 1.0], [0.0, 1.0]]")
+        .replace("Df = [[0.0], [1.0]]", "Df = [[0.0], [0.0], [1.0]]")
+        .replace(
+            "sensors = [{ name = \"angle sensor\", unit = \"rad\" }, { name = \"rate sensor\", unit = \"rad/s\" }]",
+            "sensors = [{ name = \"angle\" }, { name = \"rate\" }, { name = \"rate 2\" }]",
+        )
+        .replace("expr = \"sinc(phi)\" }", "expr = \"sinc(phi)\", measured = true }")
+        .replace("expr = \"phidot^2\" }", "expr = \"phidot^2\", measured = true }");
+    let case = Case::parse("measured.toml", &text).unwrap();
+    let d = ts_case::run_ts_design(&case).unwrap();
+    assert!(d.design.measured_premise.is_some() && d.design.certificate.verified);
+    let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
+    let trace = ftc_faults(&sim);
+    for c in 1..=4 {
+        let (t, e) = (
+            trace.column(&format!("mu{c} true")),
+            trace.column(&format!("mu{c} est")),
+        );
+        let worst = t
+            .iter()
+            .zip(&e)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-12, "rule {c}: |μ − μ̂| up to {worst:e}");
+    }
 }

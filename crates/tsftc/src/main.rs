@@ -872,6 +872,8 @@ fn ts_campaign(
         .map(campaign::parse_shard)
         .transpose()?
         .unwrap_or((0, 1));
+    // a shard without runs is refused before the design
+    ts_case::shard_runs(case, ts_case::ts_campaign_runs(case, runs), shard_km)?;
     let d = ts_case::run_ts_design(case)?;
     let c = ts_case::run_ts_campaign(
         case,

@@ -275,4 +275,46 @@ fn a_ts_campaign_in_shards_merges_into_the_whole_campaign() {
         ],
         "holds no run",
     );
+    // damaged shard files: a record without one of the laws, an absurd split
+    let original = read("shards/shard-0-of-3.json");
+    std::fs::create_dir(d.join("bad")).unwrap();
+    let edited = |from: &str, to: &str| {
+        assert!(original.contains(from), "{from}");
+        std::fs::write(
+            d.join("bad/shard-0-of-3.json"),
+            original.replacen(from, to, 1),
+        )
+        .unwrap();
+    };
+    edited(r#""open_loop": false"#, r#""open loop": false"#);
+    refused(
+        &["campaign", "merge", "bad", "--out", "m5"],
+        "must each hold exactly the laws",
+    );
+    edited(
+        r#""shard": [
+    0,
+    3
+  ]"#,
+        r#""shard": [0, 1000000000000000]"#,
+    );
+    refused(
+        &["campaign", "merge", "bad", "--out", "m6"],
+        "a split into 1000000000000000 shards",
+    );
+    // shards of one case file that was edited between them are two campaigns
+    run(&["cases", "--write", "pendulum-sector", "--to", "p.toml"]);
+    run(&[
+        "campaign", "p.toml", "--runs", "4", "--shard", "0/2", "--out", "edit",
+    ]);
+    let text = read("p.toml");
+    assert!(text.contains("c = 0.5"), "{text}");
+    std::fs::write(d.join("p.toml"), text.replacen("c = 0.5", "c = 0.6", 1)).unwrap();
+    run(&[
+        "campaign", "p.toml", "--runs", "4", "--shard", "1/2", "--out", "edit",
+    ]);
+    refused(
+        &["campaign", "merge", "edit", "--out", "m7"],
+        "an edited case file",
+    );
 }

@@ -233,9 +233,11 @@ impl Membership {
 pub struct RuleBase {
     /// One membership function per rule (one premise); empty for a grid.
     pub memberships: Vec<Membership>,
-    /// The fuzzy sets of each premise, for several premises (empty: one premise).
+    /// The fuzzy sets of each premise, for several premises (empty: one premise); private,
+    /// so that every grid is one [`RuleBase::grid`] validated (read it with
+    /// [`RuleBase::grid_sets`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub grid: Vec<Vec<Membership>>,
+    grid: Vec<Vec<Membership>>,
 }
 
 /// Mirror of [`RuleBase`] as written in a file, before [`RuleBase::new`].
@@ -324,6 +326,11 @@ impl RuleBase {
         })
     }
 
+    /// The fuzzy sets of each premise of a grid (empty: one premise, [`RuleBase::memberships`]).
+    pub fn grid_sets(&self) -> &[Vec<Membership>] {
+        &self.grid
+    }
+
     /// Number of premises p.
     pub fn premises(&self) -> usize {
         self.grid.len().max(1)
@@ -341,10 +348,10 @@ impl RuleBase {
     /// Normalised weights `μ_c(z)` of the premises `z` (length [`RuleBase::premises`]) into
     /// `out` (length r), no allocation; an error when no set of some premise fires.
     pub fn weights_at(&self, z: &[f64], out: &mut [f64]) -> Result<(), TsError> {
+        check_lengths(z.len(), out.len(), self.premises(), self.rules())?;
         if self.grid.is_empty() {
             return self.weights_into(z[0], out);
         }
-        debug_assert_eq!(z.len(), self.grid.len());
         grid_weights(&self.grid, z, out, |m, x| m.grade(x))
     }
 
@@ -427,6 +434,19 @@ impl RuleBase {
         self.weights_into(x, &mut out)?;
         Ok(out)
     }
+}
+
+/// `weights_at` needs one value per premise and one weight per rule.
+fn check_lengths(z: usize, out: usize, premises: usize, rules: usize) -> Result<(), TsError> {
+    if z == premises && out == rules {
+        return Ok(());
+    }
+    Err(TsError::Membership {
+        what: "rule base".into(),
+        why: format!(
+            "{z} premise values and {out} weights for a rule base of {premises} premises and {rules} rules"
+        ),
+    })
 }
 
 /// The error of a one-premise evaluation on a grid rule base of `premises` premises.
@@ -544,6 +564,7 @@ impl CompiledRules {
     /// Normalised weights of the premises `z` into `out`, as [`RuleBase::weights_at`].
     #[inline]
     pub fn weights_at(&self, z: &[f64], out: &mut [f64]) -> Result<(), TsError> {
+        check_lengths(z.len(), out.len(), self.premises(), self.rules())?;
         if self.grid.is_empty() {
             return self.weights_into(z[0], out);
         }

@@ -2,8 +2,8 @@
 //! rule matrices `A_i, B_i`, the common `C`, `B_d`, `D_f` of METHOD.md §1, the memberships of one
 //! scalar premise that is a state (or its absolute value), the premise's validity domain and an
 //! optional campaign over perturbed matrices — or, with `[ts.sector]`, a model derived from the
-//! equations with one premise or several (the grid of their corners, METHOD.md §11). The T–S model itself is the simulated plant; the
-//! design goes through the same stages as the vehicle's (`design::design_back_end`).
+//! equations with one premise or several (the grid of their corners, METHOD.md §11). The T–S
+//! model itself is the simulated plant; the design goes through the same stages as the vehicle's (`design::design_back_end`).
 //!
 //! ```toml
 //! [ts]
@@ -182,7 +182,8 @@ pub struct TsSection {
     /// `D_f`, `p × s`, full column rank.
     #[serde(rename = "Df")]
     pub df: Vec<Vec<f64>>,
-    /// One membership per rule, of the premise (derived with `[ts.sector]`).
+    /// One membership per rule, of the premise (derived with `[ts.sector]`; empty for a
+    /// `[ts.sector]` case with several premises, whose sets are in [`TsSection::grid`]).
     #[serde(default)]
     pub memberships: Vec<Membership>,
     /// The premise (derived with `[ts.sector]`).
@@ -230,16 +231,17 @@ pub struct TsEquations {
 }
 
 /// `[ts.sector]`: the plant in quasi-LPV form `ẋ = A(z) x + B(z) u + B_d d` with premises
-/// `z_k = φ_k(x)` (one, or up to ten) on a box of the states (METHOD.md §11). Every formula may use the parameters of
-/// `[ts.equations]`, which the section requires: the construction is checked against them.
+/// `z_k = φ_k(x)` (one, or up to six) on a box of the states (METHOD.md §11). Every formula may
+/// use the parameters of `[ts.equations]`, which the section requires: the construction is
+/// checked against them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TsSector {
     /// The premise: `{ name, expr }`, an expression of the states (one premise: 2 rules).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub premise: Option<SectorPremise>,
-    /// Several premises instead of `premise`: `[{ name, expr }, …]`; the rules are the `2^p`
-    /// corners of their bounds (Tanaka & Wang 2001, §2.2), premise 1 varying fastest.
+    /// Several premises instead of `premise`: `[{ name, expr }, …]` (at most 6); the rules are
+    /// the `2^p` corners of their bounds (Tanaka & Wang 2001, §2.2), premise 1 varying fastest.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub premises: Vec<SectorPremise>,
     /// The validity region: `[lo, hi]` per state, containing the equilibrium 0.
@@ -448,6 +450,9 @@ fn matrix(origin: &str, key: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, Er
     Ok(DMatrix::from_fn(rows.len(), cols, |i, j| rows[i][j]))
 }
 
+/// Largest number of rules of a `[ts]` model (a `[ts.sector]` case: 2^p ≤ this, p ≤ 6).
+pub const MAX_TS_RULES: usize = 64;
+
 /// Pieces of the validity domain in the coverage proof of [`TsSection::model`].
 const COVER_PIECES: usize = 4096;
 
@@ -535,11 +540,11 @@ impl TsSection {
                 ),
             ));
         }
-        if n > 64 || r > 64 || c.nrows() > 64 || b[0].ncols() > 64 {
+        if n > 64 || r > MAX_TS_RULES || c.nrows() > 64 || b[0].ncols() > 64 {
             return Err(err(
                 origin,
                 "A",
-                "at most 64 states, inputs, sensors and rules",
+                format!("at most 64 states, inputs and sensors and {MAX_TS_RULES} rules"),
             ));
         }
         let p = &self.premise;
@@ -782,14 +787,13 @@ impl TsSection {
             )
             .collect();
         let list = sec.premise_list().map_err(|why| e("premise", why))?;
-        if list.len() > tsmodel::MAX_GRID_PREMISES {
+        if list.len() >= usize::BITS as usize || 1usize << list.len() > MAX_TS_RULES {
             return Err(e(
                 "premises",
                 format!(
-                    "{} premises, at most {} (2^{} rules)",
+                    "{} premises would give 2^{} rules; a [ts] model has at most {MAX_TS_RULES} (6 premises), and the certificate's vertices grow as the cube of the rules (2 premises: 64, 3: 512, 4: 4096)",
                     list.len(),
-                    tsmodel::MAX_GRID_PREMISES,
-                    tsmodel::MAX_GRID_PREMISES
+                    list.len()
                 ),
             ));
         }
@@ -915,7 +919,7 @@ impl TsSection {
 
     /// Worst relative mismatch `|f − f_TS| / (1 + |f|)` of the section's model (as
     /// `sim::run::TsPlant` evaluates it) against `[ts.equations]` on `samples` uniform samples
-    /// of `region` plus its corners (up to 2^12), inputs uniform in `[−u_max, u_max]`, d = 0.
+    /// of `region` plus its corners (up to 2^10, as the construction's own check), inputs uniform in `[−u_max, u_max]`, d = 0.
     fn assembled_error(
         &self,
         origin: &str,
@@ -936,7 +940,8 @@ impl TsSection {
         };
         let (n, m, nd) = (model.n(), model.m(), model.nd());
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
-        let corners = 1usize << n.min(12);
+        // the corners as `tsmodel::sector::SectorModel::exactness` takes them
+        let corners = 1usize << n.min(10);
         let (mut x, mut u, d) = (vec![0.0; n], vec![0.0; m], vec![0.0; nd]);
         let (mut f, mut g) = (vec![0.0; n], vec![0.0; n]);
         let mut worst = 0.0f64;
@@ -955,8 +960,13 @@ impl TsSection {
             }
             eq.derivative(&x, &u, &d, &mut f);
             ts.derivative(&x, &u, &d, &mut g);
+            if f.iter().any(|v| !v.is_finite()) {
+                // the equations themselves are undefined here: the construction's own check
+                // (which passed) skips such a sample too; it says nothing of the translation
+                continue;
+            }
             for (fi, gi) in f.iter().zip(&g) {
-                // NaN (no rule fires, a formula undefined) counts as the worst
+                // a model not finite where the equations are (no rule fires) is the worst
                 let e = (fi - gi).abs() / (1.0 + fi.abs());
                 worst = if e.is_nan() {
                     f64::INFINITY
