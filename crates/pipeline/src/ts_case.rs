@@ -1488,16 +1488,24 @@ pub fn html(case: &Case, p: &TsPipeline, svgs: &[(String, String)]) -> String {
         .map(|(n, _)| n)
         .collect();
     let ok = d.certificate.verified && flagged.is_empty();
+    // a sector or linearisation case is valid on its region's box (which bounds every premise)
+    let domain = if front.section.sector_summary.is_some() {
+        "the region (every state in its box, so every premise in its proven bounds)"
+    } else if (front.section.linearization_summary.as_ref()).is_some_and(|l| !l.region.is_empty()) {
+        "the premise's validity domain and the model's region"
+    } else {
+        "the premise's validity domain"
+    };
     let headline = if d.certificate.verified {
         format!(
             "FTC loop verified on the T–S model (η = {:.4}, common P over {} vertices){}",
             d.certificate.ftc.eta,
             d.certificate.ftc.vertices,
             if flagged.is_empty() {
-                "; every FTC run stays inside the premise's validity domain".to_string()
+                format!("; every FTC run stays inside {domain}")
             } else {
                 format!(
-                    "; but {} leave the premise's validity domain",
+                    "; but {} leave {domain}",
                     flagged
                         .iter()
                         .map(|s| s.as_str())
