@@ -890,6 +890,31 @@ pub fn run_campaign(
     })
 }
 
+/// The indices of merged records, sorted: each of `0..runs` exactly once (a campaign's and a
+/// `[ts]` campaign's merge alike).
+///
+/// # Errors
+/// [`Error::Input`] naming the first run missing or duplicated, or the count present.
+pub(crate) fn check_every_run_once(
+    sorted: impl ExactSizeIterator<Item = usize>,
+    runs: usize,
+) -> Result<(), Error> {
+    let present = sorted.len();
+    for (expected, index) in sorted.enumerate() {
+        if index != expected {
+            return Err(Error::Input(format!(
+                "merge: run {expected} is missing or duplicated (found {index})"
+            )));
+        }
+    }
+    if present != runs {
+        return Err(Error::Input(format!(
+            "merge: {present} of {runs} runs present"
+        )));
+    }
+    Ok(())
+}
+
 /// Merges shards into one campaign; every index must appear exactly once.
 ///
 /// # Errors
@@ -924,20 +949,7 @@ pub fn merge(shards: Vec<ShardFile>) -> Result<ShardFile, Error> {
     }
     timing.sort_by_key(|t| t.shard);
     records.sort_by_key(|r| r.index);
-    for (expected, r) in records.iter().enumerate() {
-        if r.index != expected {
-            return Err(Error::Input(format!(
-                "merge: run {expected} is missing or duplicated (found {})",
-                r.index
-            )));
-        }
-    }
-    if records.len() != runs {
-        return Err(Error::Input(format!(
-            "merge: {} of {runs} runs present",
-            records.len()
-        )));
-    }
+    check_every_run_once(records.iter().map(|r| r.index), runs)?;
     Ok(ShardFile {
         case,
         case_source: first.case_source.clone(),

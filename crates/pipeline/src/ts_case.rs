@@ -929,21 +929,7 @@ pub fn merge_ts(shards: Vec<TsCampaignResult>) -> Result<TsCampaignResult, Error
         )));
     }
     records.sort_by_key(|r| r.index);
-    for (expected, r) in records.iter().enumerate() {
-        if r.index != expected {
-            return Err(Error::Input(format!(
-                "merge: run {expected} is missing or duplicated (found {})",
-                r.index
-            )));
-        }
-    }
-    if records.len() != first.settings.runs {
-        return Err(Error::Input(format!(
-            "merge: {} of {} runs present",
-            records.len(),
-            first.settings.runs
-        )));
-    }
+    crate::campaign::check_every_run_once(records.iter().map(|r| r.index), first.settings.runs)?;
     Ok(TsCampaignResult {
         shard: [0, 1],
         pass_rate: pass_rates(&records),
@@ -999,7 +985,7 @@ fn campaign_settings(
     seed: Option<u64>,
 ) -> Result<TsCampaign, Error> {
     let mut settings = front.section.campaign.clone().unwrap_or_default();
-    settings.runs = runs.unwrap_or(settings.runs);
+    settings.runs = ts_campaign_runs(case, runs);
     settings.seed = seed.unwrap_or(settings.seed);
     let mut check = front.section.clone();
     check.campaign = Some(settings.clone());

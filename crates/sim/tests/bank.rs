@@ -8,6 +8,7 @@
 //! The loop is closed on the bank's selected estimate, u = −F x̂_sel + v(t), plant and bank
 //! both at dt = 1 ms (the plant by RK4 with u held, the bank by its own RK4 step).
 
+mod common;
 use nalgebra::DMatrix;
 use sim::bank::{
     calibrate_adaptive_threshold, calibrate_thresholds, steady_state_isolable_bias, upper_hull,
@@ -107,19 +108,7 @@ fn params(thresholds: Vec<f64>, dwell: f64) -> LogicParams {
 }
 
 fn runtime(design: &BankDesign, p: LogicParams) -> ObserverBank {
-    let members: Vec<BankMember<'_>> = design
-        .hypotheses
-        .iter()
-        .map(|h| BankMember {
-            sensors: &h.sensors,
-            t: &h.observer.t,
-            m: &h.observer.m,
-            b_bar: &h.observer.b_bar,
-            n: &h.observer.n,
-            h: &h.observer.h,
-            u: &h.u,
-        })
-        .collect();
+    let members: Vec<BankMember<'_>> = design.hypotheses.iter().map(common::bank_member).collect();
     ObserverBank::new(&members, &c(), &rules(), 1, p).unwrap()
 }
 
@@ -426,15 +415,7 @@ fn step_does_not_allocate() {
 fn bad_runtime_inputs_are_refused() {
     let design = design();
     let h = &design.hypotheses[1];
-    let member = BankMember {
-        sensors: &h.sensors,
-        t: &h.observer.t,
-        m: &h.observer.m,
-        b_bar: &h.observer.b_bar,
-        n: &h.observer.n,
-        h: &h.observer.h,
-        u: &h.u,
-    };
+    let member = common::bank_member(h);
     let err = |p: LogicParams, c: &DMatrix<f64>| {
         ObserverBank::new(&[member], c, &rules(), 1, p)
             .unwrap_err()

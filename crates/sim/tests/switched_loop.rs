@@ -5,6 +5,7 @@
 //! field `A(w) (x, e_1, …, e_K)` that `synth::bank::switched_mode_matrix` builds from the
 //! derivation, for every mode and vertex; and their trajectories agree.
 
+mod common;
 #[path = "common/switched.rs"]
 mod switched;
 
@@ -95,19 +96,7 @@ fn plant() -> Plant {
 }
 
 fn runtime(bank: &BankDesign, c_ref: &DMatrix<f64>) -> ObserverBank {
-    let members: Vec<BankMember<'_>> = bank
-        .hypotheses
-        .iter()
-        .map(|h| BankMember {
-            sensors: &h.sensors,
-            t: &h.observer.t,
-            m: &h.observer.m,
-            b_bar: &h.observer.b_bar,
-            n: &h.observer.n,
-            h: &h.observer.h,
-            u: &h.u,
-        })
-        .collect();
+    let members: Vec<BankMember<'_>> = bank.hypotheses.iter().map(common::bank_member).collect();
     let outs: Vec<MemberOutputs<'_>> = bank
         .hypotheses
         .iter()
