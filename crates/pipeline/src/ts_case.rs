@@ -66,6 +66,19 @@ pub fn leaves_region(section: &TsSection, states: &[Vec<f64>]) -> bool {
         .any(|(v, [lo, hi])| v.iter().any(|x| !(lo..=hi).contains(&x)))
 }
 
+/// Whether a run's true premises leave their validity domains: premise 1 (`premise true`)
+/// its `premise.domain`, premise k of a grid (`premise k true`) the domain of its entry; a
+/// missing column counts as leaving (nothing is known there).
+pub fn leaves_domains(section: &TsSection, trace: &sim::run::Trace) -> bool {
+    let outside = |column: &str, [lo, hi]: [f64; 2]| match trace.try_column(column) {
+        Ok(v) => v.iter().any(|x| !(lo..=hi).contains(x)),
+        Err(_) => true,
+    };
+    outside("premise true", section.premise.domain)
+        || (section.grid.iter().enumerate().skip(1))
+            .any(|(k, (spec, _))| outside(&format!("premise {} true", k + 1), spec.domain))
+}
+
 /// The front end of a `[ts]` case.
 ///
 /// # Errors
@@ -390,7 +403,6 @@ pub fn simulate_ts(
         traces.push((name.to_string(), trace));
     }
     let reference = traces[1].1.clone(); // ftc_faultfree
-    let [lo, hi] = front.section.premise.domain;
     let mut runs = BTreeMap::new();
     for (name, trace) in &traces {
         let xi = trace.column("premise true");
@@ -411,7 +423,7 @@ pub fn simulate_ts(
                     .collect(),
                 max_premise,
                 min_premise,
-                leaves_domain: xi.iter().any(|v| !(lo..=hi).contains(v))
+                leaves_domain: leaves_domains(&front.section, trace)
                     || leaves_region(&front.section, &states),
                 rhs_evaluations: trace.stats.rhs_evaluations,
                 seconds: seconds[name.as_str()],
@@ -1009,7 +1021,6 @@ fn campaign_run(
         atol: 1e-8,
         sample,
     };
-    let [lo, hi] = front.section.premise.domain;
     let cols = state_columns(&front.section);
     let mut rng = rand::rngs::StdRng::seed_from_u64(sim::random::splitmix64(
         settings.seed ^ sim::random::mix64((index as u64).wrapping_add(1)),
@@ -1078,10 +1089,7 @@ fn campaign_run(
                     .map(|c| trace.column(c).last().copied().unwrap_or(f64::NAN).abs())
                     .fold(0.0, f64::max);
                 let states: Vec<Vec<f64>> = cols.iter().map(|c| trace.column(c)).collect();
-                let leaves = trace
-                    .column("premise true")
-                    .iter()
-                    .any(|v| !(lo..=hi).contains(v))
+                let leaves = leaves_domains(&front.section, &trace)
                     || leaves_region(&front.section, &states);
                 let ratio = if x0_max > 0.0 { last / x0_max } else { last };
                 traces.push((law.to_string(), trace));
@@ -1219,22 +1227,58 @@ pub fn equation_mismatch(front: &TsFrontEnd) -> Option<String> {
             return Some(region_mismatch(eq, &ts, &lin.region, lin.points.len()));
         }
     }
-    let p = &front.section.premise;
-    let [lo, hi] = p.domain;
+    // premise 1, or every premise of a grid written by hand: a product grid over their
+    // domains, both signs for |x_k| (201 points for one premise, ~4000 in all for several)
+    let sec = &front.section;
+    let premises: Vec<&crate::case::ts::PremiseSpec> = if sec.grid.is_empty() {
+        vec![&sec.premise]
+    } else {
+        sec.grid.iter().map(|(spec, _)| spec).collect()
+    };
+    let per_axis = if premises.len() == 1 {
+        201
+    } else {
+        (4000f64.powf(1.0 / premises.len() as f64).floor() as usize).max(3)
+    };
+    let axes: Vec<Vec<f64>> = premises
+        .iter()
+        .map(|p| {
+            let [lo, hi] = p.domain;
+            (0..per_axis)
+                .map(|k| lo + (hi - lo) * k as f64 / (per_axis - 1) as f64)
+                .flat_map(|v| if p.abs { vec![v, -v] } else { vec![v] })
+                .collect()
+        })
+        .collect();
     let (n, nd) = (m.n(), m.nd());
     let (mut worst, mut scale) = (0.0f64, 0.0f64);
     let d = vec![0.0; nd];
-    for k in 0..=200 {
-        let v = lo + (hi - lo) * k as f64 / 200.0;
-        let signs: &[f64] = if p.abs { &[1.0, -1.0] } else { &[1.0] };
-        for sign in signs {
-            let mut x = vec![0.0; n];
-            x[p.state - 1] = sign * v;
-            mismatch_at(eq, &ts, &x, &d, &mut worst, &mut scale);
+    let mut at = vec![0usize; axes.len()];
+    'grid: loop {
+        let mut x = vec![0.0; n];
+        for ((p, axis), &i) in premises.iter().zip(&axes).zip(&at) {
+            x[p.state - 1] = axis[i];
         }
+        mismatch_at(eq, &ts, &x, &d, &mut worst, &mut scale);
+        for (i, axis) in at.iter_mut().zip(&axes) {
+            *i += 1;
+            if *i < axis.len() {
+                continue 'grid;
+            }
+            *i = 0;
+        }
+        break;
     }
+    let what = if premises.len() == 1 {
+        "the premise's state swept over its domain".to_string()
+    } else {
+        format!(
+            "the {} premises' states on a grid of their domains",
+            premises.len()
+        )
+    };
     Some(format!(
-        "the T–S model differs from them by max |ẋ_eq − ẋ_TS| = {worst:.3e} ({:.1} % of max |ẋ_eq| = {scale:.3e}) on the premise's state swept over its domain (other states 0, each input 0 and 1)",
+        "the T–S model differs from them by max |ẋ_eq − ẋ_TS| = {worst:.3e} ({:.1} % of max |ẋ_eq| = {scale:.3e}) on {what} (other states 0, each input 0 and 1)",
         100.0 * worst / scale.max(f64::MIN_POSITIVE)
     ))
 }
@@ -1379,6 +1423,30 @@ pub fn premise_statement(front: &TsFrontEnd, design: &DesignFile) -> String {
                 } else {
                     format!(", model stated for the region {:?}", lin.region)
                 }
+            ),
+            None if !front.section.grid.is_empty() => format!(
+                "{} premises written by hand: {}; the {} rules are the grid of their sets, premise 1 varying fastest (Tanaka & Wang 2001, §2.2)",
+                front.section.grid.len(),
+                (front.section.grid.iter())
+                    .map(|(spec, sets)| {
+                        let state = &front.section.states[spec.state - 1].name;
+                        let expr = if spec.abs { format!("|{state}|") } else { state.clone() };
+                        let named = if spec.name.is_empty() || spec.name == expr {
+                            expr
+                        } else {
+                            format!("{} = {expr}", spec.name)
+                        };
+                        format!(
+                            "{named} (state {}, {} sets), valid on [{}, {}]",
+                            spec.state,
+                            sets.len(),
+                            spec.domain[0],
+                            spec.domain[1]
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                front.model.r()
             ),
             None => format!(
                 "{named} (state {}), valid on [{}, {}]",
@@ -1575,8 +1643,14 @@ pub fn html(case: &Case, p: &TsPipeline, svgs: &[(String, String)]) -> String {
     if let Some(c) = &p.campaign {
         h.section("campaign", "Campaign over perturbed matrices");
         h.p(&format!(
-            "{} runs (seed {}): every {} multiplied by 1 + ε, ε ~ U(−{}, {}) per entry; x0 scaled by U({}, {}); pass: the true premise stays in [{}, {}] and max_k |x_k(T)| ≤ {} max_k |x_k(0)|.",
-            c.records.len(), c.settings.seed, if front.equations.is_some() { "parameter of [ts.equations]" } else { "entry of every A_i, B_i of the simulated plant" }, c.settings.perturbation, c.settings.perturbation, c.settings.x0_scale[0], c.settings.x0_scale[1], sec.premise.domain[0], sec.premise.domain[1], c.settings.settle
+            "{} runs (seed {}): every {} multiplied by 1 + ε, ε ~ U(−{}, {}) per entry; x0 scaled by U({}, {}); pass: {} and max_k |x_k(T)| ≤ {} max_k |x_k(0)|.",
+            c.records.len(), c.settings.seed, if front.equations.is_some() { "parameter of [ts.equations]" } else { "entry of every A_i, B_i of the simulated plant" }, c.settings.perturbation, c.settings.perturbation, c.settings.x0_scale[0], c.settings.x0_scale[1],
+            if sec.grid.is_empty() {
+                format!("the true premise stays in [{}, {}]", sec.premise.domain[0], sec.premise.domain[1])
+            } else {
+                format!("every true premise stays in its domain ({})", sec.grid.iter().map(|(spec, _)| format!("[{}, {}]", spec.domain[0], spec.domain[1])).collect::<Vec<_>>().join(", "))
+            },
+            c.settings.settle
         ));
         h.table(
             &["law", "pass rate"],

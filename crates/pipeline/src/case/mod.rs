@@ -340,6 +340,7 @@ impl Case {
             )));
         }
         if let Some(t) = &mut case.ts {
+            t.derive_grid(origin)?;
             t.derive_sector(origin)?;
             t.derive_linearization(origin)?;
         }

@@ -1,6 +1,7 @@
 //! `[ts]`: a researcher's own T–S model as the plant (issue 18, item 0). The section holds the
 //! rule matrices `A_i, B_i`, the common `C`, `B_d`, `D_f` of METHOD.md §1, the memberships of one
-//! scalar premise that is a state (or its absolute value), the premise's validity domain and an
+//! scalar premise that is a state (or its absolute value) — or of several (`premises`, the rules
+//! the grid of their sets) — each premise's validity domain and an
 //! optional campaign over perturbed matrices — or, with `[ts.sector]`, a model derived from the
 //! equations with one premise or several (the grid of their corners, METHOD.md §11). The T–S
 //! model itself is the simulated plant; the design goes through the same stages as the vehicle's (`design::design_back_end`).
@@ -73,6 +74,10 @@ pub struct PremiseSpec {
     /// `[lo, hi]`: where the T–S model stands for the plant; a run whose true premise leaves
     /// it is flagged (the certificate says nothing there).
     pub domain: [f64; 2],
+    /// This premise's fuzzy sets, in an entry of [`TsSection::premises`] only (one premise
+    /// keeps them in [`TsSection::memberships`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub memberships: Vec<Membership>,
 }
 
 /// The premise map of a `[ts]` case (`tsmodel::PremiseMap`): ξ = x_k or |x_k|, the same map on
@@ -85,9 +90,49 @@ pub struct StatePremise {
     pub abs: bool,
     /// ξ as an expression of the states (`premise.expr`), overriding `index` and `abs`.
     pub expr: Option<std::sync::Arc<tsmodel::interval::Expression>>,
-    /// Premises 2 … p of a `[ts.sector]` case with several premises (its rules are the grid of
-    /// their sector pairs), each an expression of the states.
-    pub more: Vec<std::sync::Arc<tsmodel::interval::Expression>>,
+    /// Premises 2 … p of a grid rule base: of a `[ts.sector]` case with several premises (its
+    /// rules are the grid of their sector pairs), or of `[ts] premises` written by hand.
+    pub more: Vec<PremiseTerm>,
+}
+
+/// One premise of a grid beyond the first: a state (or its absolute value), or an expression
+/// of the states.
+#[derive(Clone, Debug)]
+pub enum PremiseTerm {
+    /// `x_index` or `|x_index|` (0-based).
+    State {
+        /// 0-based state index.
+        index: usize,
+        /// Absolute value.
+        abs: bool,
+    },
+    /// An expression of the states (`[ts.sector]`).
+    Expr(std::sync::Arc<tsmodel::interval::Expression>),
+}
+
+impl PremiseTerm {
+    /// The premise at the states `x` (NaN where an expression is undefined: no rule fires).
+    #[inline]
+    pub fn eval(&self, x: &[f64]) -> f64 {
+        match self {
+            Self::State { index, abs } => {
+                if *abs {
+                    x[*index].abs()
+                } else {
+                    x[*index]
+                }
+            }
+            Self::Expr(e) => e.eval(x).unwrap_or(f64::NAN),
+        }
+    }
+
+    /// Whether it depends on state `j` (0-based).
+    pub fn uses(&self, j: usize) -> bool {
+        match self {
+            Self::State { index, .. } => *index == j,
+            Self::Expr(e) => e.uses(j),
+        }
+    }
 }
 
 impl tsmodel::PremiseMap for StatePremise {
@@ -114,7 +159,7 @@ impl tsmodel::PremiseMap for StatePremise {
     fn premises_into(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
         out[0] = self.premise(x, u);
         for (o, e) in out[1..].iter_mut().zip(&self.more) {
-            *o = e.eval(x).unwrap_or(f64::NAN);
+            *o = e.eval(x);
         }
     }
 }
@@ -189,6 +234,12 @@ pub struct TsSection {
     /// The premise (derived with `[ts.sector]`).
     #[serde(default)]
     pub premise: PremiseSpec,
+    /// Several premises written by hand instead of `premise` and `memberships`, each with its
+    /// own `memberships`: the rules are the grid of their sets (`tsmodel::RuleBase::grid`),
+    /// premise 1 varying fastest, so `A` and `B` hold Π r_k matrices in that order (Tanaka &
+    /// Wang 2001, §2.2). Moved into `premise` and [`TsSection::grid`] when the case is read.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub premises: Vec<PremiseSpec>,
     /// The T–S model built from the plant's quasi-LPV form by sector nonlinearity (METHOD.md
     /// §11) instead of `A`, `B`, `memberships` and `premise`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -456,6 +507,87 @@ pub const MAX_TS_RULES: usize = 64;
 /// Pieces of the validity domain in the coverage proof of [`TsSection::model`].
 const COVER_PIECES: usize = 4096;
 
+/// The checks of one premise written in `[ts]` (`key` names it): a state in range (a premise
+/// expression only from `[ts.sector]`), a finite domain, never negative for |x|.
+fn check_premise(
+    origin: &str,
+    key: &str,
+    p: &PremiseSpec,
+    n: usize,
+    from_sector: bool,
+) -> Result<(), Error> {
+    if !p.memberships.is_empty() {
+        return Err(err(
+            origin,
+            &format!("{key}.memberships"),
+            "the sets of one premise are [ts] memberships; per-premise sets belong in premises = [...]",
+        ));
+    }
+    if p.expr.is_some() && !from_sector {
+        return Err(err(
+            origin,
+            &format!("{key}.expr"),
+            "is set by [ts.sector] (a premise proven on its region); a premise written by hand is a state (state, abs)",
+        ));
+    }
+    if p.state == 0 || p.state > n {
+        return Err(err(
+            origin,
+            &format!("{key}.state"),
+            format!("{} is out of range: the states are 1 to {n}", p.state),
+        ));
+    }
+    let [lo, hi] = p.domain;
+    if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+        return Err(err(
+            origin,
+            &format!("{key}.domain"),
+            format!("needs finite lo < hi, got [{lo}, {hi}]"),
+        ));
+    }
+    if p.abs && lo < 0.0 {
+        return Err(err(
+            origin,
+            &format!("{key}.domain"),
+            format!(
+                "ξ = |x_{}| is never negative, but the domain starts at {lo}",
+                p.state
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Proves that `sets` cover `[lo, hi]`: on each of [`COVER_PIECES`] pieces the sum of the
+/// grades' lower bounds (exact for quasi-concave grades, `Membership::range_on`) is positive,
+/// so some rule fires at every premise value there.
+fn prove_cover(
+    origin: &str,
+    key: &str,
+    sets: &[Membership],
+    [lo, hi]: [f64; 2],
+) -> Result<(), Error> {
+    if sets.is_empty() {
+        return Err(err(origin, key, "no fuzzy sets"));
+    }
+    let width = (hi - lo) / COVER_PIECES as f64;
+    for k in 0..COVER_PIECES {
+        let (xa, xb) = (lo + width * k as f64, lo + width * (k + 1) as f64);
+        let lower: f64 = sets.iter().map(|m| m.range_on(xa, xb)[0]).sum();
+        // NaN (an undefined grade) counts as not covered
+        if lower.is_nan() || lower <= 0.0 {
+            return Err(err(
+                origin,
+                key,
+                format!(
+                    "do not cover the premise domain [{lo}, {hi}]: no rule is proven to fire on [{xa:.6}, {xb:.6}] (every grade can be 0 there)"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl TsSection {
     /// The T–S model, every shape and number checked against the others, and the memberships
     /// proven to cover the premise domain (on each of 4096 pieces of it the sum of the grades'
@@ -547,76 +679,43 @@ impl TsSection {
                 format!("at most 64 states, inputs and sensors and {MAX_TS_RULES} rules"),
             ));
         }
-        let p = &self.premise;
-        if p.expr.is_some() && self.sector_summary.is_none() {
-            return Err(err(
+        if self.grid.is_empty() {
+            check_premise(
                 origin,
-                "premise.expr",
-                "is set by [ts.sector] (a premise proven on its region); a premise written by hand is a state (state, abs)",
-            ));
-        }
-        if p.state == 0 || p.state > n {
-            return Err(err(
+                "premise",
+                &self.premise,
+                n,
+                self.sector_summary.is_some(),
+            )?;
+            prove_cover(
                 origin,
-                "premise.state",
-                format!("{} is out of range: the states are 1 to {n}", p.state),
-            ));
-        }
-        let [lo, hi] = p.domain;
-        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(err(
-                origin,
-                "premise.domain",
-                format!("needs finite lo < hi, got [{lo}, {hi}]"),
-            ));
-        }
-        if p.abs && lo < 0.0 {
-            return Err(err(
-                origin,
-                "premise.domain",
-                format!(
-                    "ξ = |x_{}| is never negative, but the domain starts at {lo}",
-                    p.state
-                ),
-            ));
-        }
-        if !self.grid.is_empty() {
-            // [ts.sector] with several premises: each premise's sector pair sums to 1 on its
-            // proven bounds, so some rule fires wherever the states are in the region
-            let rules = RuleBase::grid(self.grid.iter().map(|(_, sets)| sets.clone()).collect())
+                "memberships",
+                &self.memberships,
+                self.premise.domain,
+            )?;
+            let rules = RuleBase::new(self.memberships.clone())
                 .map_err(|e| err(origin, "memberships", e))?;
-            if rules.rules() != r {
-                return Err(err(
-                    origin,
-                    "A",
-                    format!(
-                        "{r} rule matrices for the {} rules of the premises' grid",
-                        rules.rules()
-                    ),
-                ));
-            }
             return TsModel::new(a, b, c, bd, df, rules).map_err(|e| err(origin, "model", e));
         }
-        let rules =
-            RuleBase::new(self.memberships.clone()).map_err(|e| err(origin, "memberships", e))?;
-        let width = (hi - lo) / COVER_PIECES as f64;
-        for k in 0..COVER_PIECES {
-            let (xa, xb) = (lo + width * k as f64, lo + width * (k + 1) as f64);
-            let lower: f64 = rules
-                .memberships
-                .iter()
-                .map(|m| m.range_on(xa, xb)[0])
-                .sum();
-            // NaN (an undefined grade) counts as not covered
-            if lower.is_nan() || lower <= 0.0 {
-                return Err(err(
-                    origin,
-                    "memberships",
-                    format!(
-                        "do not cover the premise domain [{lo}, {hi}]: no rule is proven to fire on [{xa:.6}, {xb:.6}] (every grade can be 0 there)"
-                    ),
-                ));
-            }
+        // a grid: every premise's sets cover its domain, so some rule fires wherever every
+        // premise is in its domain (the weights are products of the premises' grades)
+        for (k, (spec, sets)) in self.grid.iter().enumerate() {
+            let key = format!("premises[{}]", k + 1);
+            check_premise(origin, &key, spec, n, self.sector_summary.is_some())?;
+            prove_cover(origin, &format!("{key}.memberships"), sets, spec.domain)?;
+        }
+        let rules = RuleBase::grid(self.grid.iter().map(|(_, sets)| sets.clone()).collect())
+            .map_err(|e| err(origin, "premises", e))?;
+        if rules.rules() != r {
+            return Err(err(
+                origin,
+                "A",
+                format!(
+                    "{r} rule matrices for the {} rules of the premises' grid ({}, premise 1 varying fastest)",
+                    rules.rules(),
+                    self.grid.iter().map(|(_, sets)| sets.len().to_string()).collect::<Vec<_>>().join(" × ")
+                ),
+            ));
         }
         TsModel::new(a, b, c, bd, df, rules).map_err(|e| err(origin, "model", e))
     }
@@ -720,11 +819,14 @@ impl TsSection {
         };
         let names: Vec<&str> = self.states.iter().map(|s| s.name.as_str()).collect();
         let more = (self.grid.iter().skip(1))
-            .map(|(spec, _)| {
-                let text = spec.expr.as_deref().unwrap_or_default();
-                tsmodel::interval::Expression::parse("premise", text, &names)
-                    .map(std::sync::Arc::new)
-                    .map_err(|e| err(origin, "premise.expr", e))
+            .map(|(spec, _)| match spec.expr.as_deref() {
+                Some(text) => tsmodel::interval::Expression::parse("premise", text, &names)
+                    .map(|e| PremiseTerm::Expr(std::sync::Arc::new(e)))
+                    .map_err(|e| err(origin, "premise.expr", e)),
+                None => Ok(PremiseTerm::State {
+                    index: spec.state.saturating_sub(1),
+                    abs: spec.abs,
+                }),
             })
             .collect::<Result<_, _>>()?;
         Ok(StatePremise {
@@ -733,6 +835,93 @@ impl TsSection {
             expr,
             more,
         })
+    }
+
+    /// `[ts] premises` written by hand: moves them into `premise` (premise 1) and
+    /// [`TsSection::grid`] (every premise with its sets), or, for a single entry, into `premise`
+    /// and `memberships`. [`TsSection::model`] then checks each premise and proves its cover.
+    ///
+    /// # Errors
+    /// [`Error::Input`] naming `[ts] premises`: given with `premise`, `memberships`,
+    /// `[ts.sector]` or `[ts.linearization]`; an entry without sets; more than 64 rules; a mix
+    /// of measured and estimated premises.
+    pub fn derive_grid(&mut self, origin: &str) -> Result<(), Error> {
+        if self.premises.is_empty() {
+            return Ok(());
+        }
+        if self.premise != PremiseSpec::default() || !self.memberships.is_empty() {
+            return Err(err(
+                origin,
+                "premises",
+                "give premise and memberships (one premise) or premises (several, each with its memberships), not both",
+            ));
+        }
+        if self.sector.is_some() || self.linearization.is_some() {
+            return Err(err(
+                origin,
+                "premises",
+                "[ts.sector] derives its own premises, and [ts.linearization] takes one premise",
+            ));
+        }
+        if self.premises.len() > 10 {
+            return Err(err(
+                origin,
+                "premises",
+                format!(
+                    "{} premises: at most {MAX_TS_RULES} rules in all",
+                    self.premises.len()
+                ),
+            ));
+        }
+        let mut rules = 1usize;
+        for (k, p) in self.premises.iter().enumerate() {
+            if p.memberships.is_empty() {
+                return Err(err(
+                    origin,
+                    &format!("premises[{}].memberships", k + 1),
+                    "each premise needs its fuzzy sets (memberships = [...])",
+                ));
+            }
+            rules = rules.saturating_mul(p.memberships.len());
+        }
+        if rules > MAX_TS_RULES {
+            return Err(err(
+                origin,
+                "premises",
+                format!(
+                    "the grid of the premises' sets has {rules} rules; a [ts] model has at most {MAX_TS_RULES}, and the certificate's vertices grow as the cube of the rules"
+                ),
+            ));
+        }
+        if self
+            .premises
+            .iter()
+            .any(|p| p.measured != self.premises[0].measured)
+        {
+            return Err(err(
+                origin,
+                "premises",
+                "measured must be the same for every premise: the observer and the controller read all of them from the sensors or estimate all of them",
+            ));
+        }
+        let entries = std::mem::take(&mut self.premises);
+        let split = |p: &PremiseSpec| {
+            let sets = p.memberships.clone();
+            let spec = PremiseSpec {
+                memberships: Vec::new(),
+                ..p.clone()
+            };
+            (spec, sets)
+        };
+        if entries.len() == 1 {
+            let (spec, sets) = split(&entries[0]);
+            self.premise = spec;
+            self.memberships = sets;
+        } else {
+            self.grid = entries.iter().map(split).collect();
+            self.premise = self.grid[0].0.clone();
+        }
+        Ok(())
     }
 
     /// With `[ts.sector]`: the rule matrices, the memberships and the premise built from the
@@ -880,6 +1069,7 @@ impl TsSection {
                 abs: false,
                 measured: p.measured,
                 domain: [z.lo, z.hi],
+                memberships: Vec::new(),
             };
             specs.push((spec, sets));
         }
@@ -1155,12 +1345,13 @@ impl TsSection {
     /// As [`TsSection::premise_map`].
     pub fn premise_states(&self, origin: &str) -> Result<Vec<usize>, Error> {
         let map = self.premise_map(origin)?;
-        Ok(match &map.expr {
-            Some(expr) => (0..self.states.len())
-                .filter(|&j| expr.uses(j) || map.more.iter().any(|e| e.uses(j)))
-                .collect(),
-            None => vec![map.index],
-        })
+        let first = |j: usize| match &map.expr {
+            Some(expr) => expr.uses(j),
+            None => j == map.index,
+        };
+        Ok((0..self.states.len())
+            .filter(|&j| first(j) || map.more.iter().any(|e| e.uses(j)))
+            .collect())
     }
 
     /// With `premise.measured`: every state the premise uses must be a combination of the
