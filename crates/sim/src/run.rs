@@ -727,15 +727,20 @@ fn sample<P: Plant, M: PremiseMap>(
     let r = rt.mu().len();
     let start = row.len();
     row.resize(start + r, 0.0);
-    if weights_of(
-        sys.setup.premise,
-        sys.setup.rules,
-        &w[..n],
-        &sys.u_tot,
-        &mut row[start..],
-    )
-    .is_err()
-    {
+    // one premise: its weights from the value just computed (the premise costs transcendental
+    // functions, and a dense trace samples 20 000 times)
+    let weights = if sys.setup.premise.premise_count() <= 1 && sys.setup.rules.premises() == 1 {
+        sys.setup.rules.weights_into(xi_true, &mut row[start..])
+    } else {
+        weights_of(
+            sys.setup.premise,
+            sys.setup.rules,
+            &w[..n],
+            &sys.u_tot,
+            &mut row[start..],
+        )
+    };
+    if weights.is_err() {
         row[start..].iter_mut().for_each(|v| *v = f64::NAN);
     }
     row.extend_from_slice(rt.mu());

@@ -217,9 +217,9 @@ pub struct TsSection {
     /// `B_i`, one `n × m` matrix per rule (derived with `[ts.sector]`).
     #[serde(rename = "B", default)]
     pub b: Vec<Vec<Vec<f64>>>,
-    /// `C`, `p × n`, common to every rule (a rule-dependent `C_i` is not supported: the
-    /// observer and the certificate of METHOD.md §3–§6 assume a common output map).
-    #[serde(rename = "C")]
+    /// `C`, `p × n`, common to every rule (a list of `C_i` is refused with the reason: the
+    /// output-feedback law and its certificate of METHOD.md §5–§6 assume one output map).
+    #[serde(rename = "C", deserialize_with = "common_output_map")]
     pub c: Vec<Vec<f64>>,
     /// `B_d`, `n × n_d`.
     #[serde(rename = "Bd")]
@@ -266,6 +266,74 @@ pub struct TsSection {
     /// (unless `[simulation] plant = "ts"`) and the campaign perturbs their parameters.
     #[serde(default)]
     pub equations: Option<TsEquations>,
+}
+
+/// `C` as one `p × n` matrix. A list of matrices (a rule-dependent `C_i`) is refused with the
+/// reason, not a bare type error: the SOF law `u = Σ_k μ̂_k K_k (y − D_f f̂)` and its certificate
+/// (METHOD.md §5–§6) are derived for one output map.
+fn common_output_map<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<Vec<f64>>, D::Error> {
+    use serde::de::Error as _;
+    let rows: Vec<Nested> = Vec::deserialize(d)?;
+    let mut matrix = Vec::with_capacity(rows.len());
+    for row in rows {
+        let Nested::List(entries) = row else {
+            return Err(D::Error::custom(
+                "expected a p × n matrix, a list of rows, got a number where a row belongs",
+            ));
+        };
+        let mut out = Vec::with_capacity(entries.len());
+        for entry in entries {
+            match entry {
+                Nested::Number(v) => out.push(v),
+                Nested::List(_) => {
+                    return Err(D::Error::custom(
+                        "one matrix per rule (a rule-dependent C_i) is not supported in [ts]: the static output-feedback law u = Σ K_k (y − D_f f̂) and its certificate are derived for one C common to every rule (METHOD.md §5–§6); write C as one p × n matrix",
+                    ))
+                }
+            }
+        }
+        matrix.push(out);
+    }
+    Ok(matrix)
+}
+
+/// A number or a list of them, nested to any depth (to tell a matrix from a list of
+/// matrices without losing a NaN, which a generic value type would turn into null).
+enum Nested {
+    Number(f64),
+    List(Vec<Nested>),
+}
+
+impl<'de> Deserialize<'de> for Nested {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = Nested;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number or a list")
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<Nested, E> {
+                Ok(Nested::Number(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<Nested, E> {
+                Ok(Nested::Number(v as f64))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<Nested, E> {
+                Ok(Nested::Number(v as f64))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Nested, A::Error> {
+                let mut items = Vec::new();
+                while let Some(item) = seq.next_element()? {
+                    items.push(item);
+                }
+                Ok(Nested::List(items))
+            }
+        }
+        d.deserialize_any(Visit)
+    }
 }
 
 /// `[ts.equations]`: `ẋ_i = dx[i]` written in the names of the states, inputs, disturbances
