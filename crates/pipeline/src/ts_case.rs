@@ -243,13 +243,14 @@ pub struct TsRun {
     pub max_abs_state: Vec<f64>,
     /// |x_k(T)| per state.
     pub final_abs_state: Vec<f64>,
-    /// max of the true premise (premise 1 of several: the others are bounded on the region,
-    /// which `leaves_domain` checks).
+    /// max of the true premise (premise 1 of several: `leaves_domain` checks every premise
+    /// against its domain, and the traces hold each one).
     pub max_premise: f64,
     /// min of the true premise (premise 1 of several).
     pub min_premise: f64,
-    /// The true premise left `premise.domain`, or (a `[ts.sector]` case) a state left the
-    /// region: the T–S model (and the certificate) says nothing about the plant on that stretch.
+    /// A true premise left its domain ([`leaves_domains`]), or (a `[ts.sector]` or
+    /// `[ts.linearization]` case) a state left the region: the T–S model (and the certificate)
+    /// says nothing about the plant on that stretch.
     pub leaves_domain: bool,
     /// Right-hand-side evaluations.
     pub rhs_evaluations: usize,
@@ -565,7 +566,7 @@ pub fn metrics_file<'a>(case: &'a Case, out: &'a TsSimOutcome) -> TsMetricsFile<
             .runs
             .iter()
             .filter(|(_, r)| r.leaves_domain)
-            .map(|(n, _)| format!("{n}: leaves the premise's validity domain"))
+            .map(|(n, _)| format!("{n}: leaves a premise's validity domain"))
             .collect(),
         design_for_another_plant: out.design_mismatch.as_deref(),
     }
@@ -622,7 +623,7 @@ pub struct TsCampaignRecord {
     /// Per law: max_k |x_k(T)| / max_k |x_k(0)| (∞ when the run diverged, written `"inf"`).
     #[serde(with = "crate::json_float::map")]
     pub final_ratio: BTreeMap<String, f64>,
-    /// Per law: the true premise left the validity domain (or a state the sector region).
+    /// Per law: a true premise left its validity domain (or a state the region).
     pub leaves_domain: BTreeMap<String, bool>,
 }
 
@@ -1206,8 +1207,9 @@ pub struct TsSummary {
 }
 
 /// How far the T–S model is from `[ts.equations]` inside the validity domain, in words: the
-/// premise's state swept over its domain (201 points, both signs for |x_k|), the other states
-/// 0, each input 0 and 1, d = 0; `None` without equations. A sector-nonlinearity model is
+/// premise's state swept over its domain (201 points, both signs for |x_k|; several premises
+/// written by hand: a product grid of their states, ~4000 points), the other states 0, each
+/// input 0 and 1, d = 0; `None` without equations. A sector-nonlinearity model is
 /// exact (up to rounding), a model like Tanaka & Wang's pendulum an approximation.
 pub fn equation_mismatch(front: &TsFrontEnd) -> Option<String> {
     let eq = front.equations.as_ref()?;
@@ -1235,10 +1237,15 @@ pub fn equation_mismatch(front: &TsFrontEnd) -> Option<String> {
     } else {
         sec.grid.iter().map(|(spec, _)| spec).collect()
     };
+    // ~4000 points in all for several premises, counting both signs of an |x_k| axis
+    let signs = premises.iter().filter(|p| p.abs).count() as i32;
     let per_axis = if premises.len() == 1 {
         201
     } else {
-        (4000f64.powf(1.0 / premises.len() as f64).floor() as usize).max(3)
+        ((4000.0 / 2f64.powi(signs))
+            .powf(1.0 / premises.len() as f64)
+            .floor() as usize)
+            .max(2)
     };
     let axes: Vec<Vec<f64>> = premises
         .iter()
@@ -1547,6 +1554,8 @@ pub fn html(case: &Case, p: &TsPipeline, svgs: &[(String, String)]) -> String {
         "the region (every state in its box, so every premise in its proven bounds)"
     } else if (front.section.linearization_summary.as_ref()).is_some_and(|l| !l.region.is_empty()) {
         "the premise's validity domain and the model's region"
+    } else if !front.section.grid.is_empty() {
+        "every premise's validity domain"
     } else {
         "the premise's validity domain"
     };

@@ -82,6 +82,88 @@ u_max = 5.0
     );
     let words = ts_case::equation_mismatch(&front).unwrap();
     assert!(words.contains("2 premises' states on a grid"), "{words}");
+
+    // the comparison has power: with rules 2 and 3 swapped (premise 2 taken as the fastest)
+    // the model misses the equations by far
+    let mut swapped = front.model.clone();
+    swapped.a.swap(1, 2);
+    let ts = sim::run::TsPlant {
+        model: &swapped,
+        premise: &front.premise,
+    };
+    let x = [0.9, 0.3];
+    eq.derivative(&x, &[0.0], &[0.0], &mut f);
+    ts.derivative(&x, &[0.0], &[0.0], &mut g);
+    assert!(
+        (f[1] - g[1]).abs() > 0.1,
+        "a swapped rule order went unnoticed"
+    );
+}
+
+#[test]
+fn reading_a_grid_twice_changes_nothing_and_its_fingerprint_covers_every_premise() {
+    let case = Case::parse("hand_grid.toml", CASE).unwrap();
+    let again = case.clone().validated("again").unwrap();
+    let (one, two) = (
+        ts_case::front_end(&case).unwrap(),
+        ts_case::front_end(&again).unwrap(),
+    );
+    assert_eq!(one.model.a, two.model.a);
+    assert_eq!(one.section.grid, two.section.grid);
+    assert_eq!(
+        ts_case::case_fingerprint(&case),
+        ts_case::case_fingerprint(&again)
+    );
+    // premise 2's domain (sector sets clamp, so [0, 2.5] is still covered) and a set's end are
+    // part of the fingerprint
+    for edited in [
+        CASE.replace("domain = [0.0, 2.0]", "domain = [0.0, 2.5]"),
+        CASE.replace(
+            "lo = 0.0, hi = 2.0, upper = true",
+            "lo = 0.0, hi = 2.1, upper = true",
+        ),
+    ] {
+        let other = Case::parse("edited", &edited).unwrap();
+        assert_ne!(
+            ts_case::case_fingerprint(&case),
+            ts_case::case_fingerprint(&other)
+        );
+    }
+}
+
+#[test]
+fn one_premise_in_the_list_is_the_premise_with_its_memberships() {
+    let start = CASE.find("A = [").unwrap();
+    let end = CASE.find("# MODEL END").unwrap();
+    let rules = "A = [[[0.0, 1.0], [-1.0, -0.5]], [[0.0, 1.0], [-3.0, -0.5]]]\nB = [[[0.0], [1.0]], [[0.0], [1.0]]]\n";
+    let sets = "[{ kind = \"sector\", lo = 0.0, hi = 1.0, upper = false }, { kind = \"sector\", lo = 0.0, hi = 1.0, upper = true }]";
+    let listed = format!(
+        "{}{rules}premises = [{{ name = \"|x|\", state = 1, abs = true, domain = [0.0, 1.0], memberships = {sets} }}]\n{}",
+        &CASE[..start],
+        &CASE[end..]
+    );
+    let single = format!(
+        "{}{rules}memberships = {sets}\npremise = {{ name = \"|x|\", state = 1, abs = true, domain = [0.0, 1.0] }}\n{}",
+        &CASE[..start],
+        &CASE[end..]
+    );
+    let (a, b) = (
+        ts_case::front_end(&Case::parse("listed", &listed).unwrap()).unwrap(),
+        ts_case::front_end(&Case::parse("single", &single).unwrap()).unwrap(),
+    );
+    assert_eq!(a.model.rules, b.model.rules);
+    assert_eq!(a.section.premise, b.section.premise);
+    // its errors name the entry
+    let e = Case::parse(
+        "listed",
+        &listed.replace(
+            "domain = [0.0, 1.0], memberships",
+            "domain = [1.0, 0.0], memberships",
+        ),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("premises[1].domain"), "{e}");
 }
 
 #[test]
@@ -195,6 +277,18 @@ fn the_hand_written_premises_are_checked_naming_the_key() {
         "C: entry (1, 2) is not a finite number",
     );
     refused(CASE.replace(c, "C = [1.0, 0.0]"), "a list of rows");
+    // two premises on one state, an expression written by hand
+    refused(
+        CASE.replace("state = 2, abs = true", "state = 1, abs = true"),
+        "premises[2].state",
+    );
+    refused(
+        CASE.replace(
+            "state = 2, abs = true,",
+            "state = 2, abs = true, expr = \"v^2\",",
+        ),
+        "premises[2].expr",
+    );
     // measured for one premise only
     refused(
         CASE.replace(

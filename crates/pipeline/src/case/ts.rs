@@ -227,8 +227,8 @@ pub struct TsSection {
     /// `D_f`, `p × s`, full column rank.
     #[serde(rename = "Df")]
     pub df: Vec<Vec<f64>>,
-    /// One membership per rule, of the premise (derived with `[ts.sector]`; empty for a
-    /// `[ts.sector]` case with several premises, whose sets are in [`TsSection::grid`]).
+    /// One membership per rule, of the premise (derived with `[ts.sector]`; empty for a grid
+    /// of several premises, whose sets are in [`TsSection::grid`]).
     #[serde(default)]
     pub memberships: Vec<Membership>,
     /// The premise (derived with `[ts.sector]`).
@@ -240,6 +240,10 @@ pub struct TsSection {
     /// Wang 2001, §2.2). Moved into `premise` and [`TsSection::grid`] when the case is read.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub premises: Vec<PremiseSpec>,
+    /// `premises` has been moved into `premise` and [`TsSection::grid`] (they stay as written,
+    /// so a campaign's case fingerprint covers every premise and set).
+    #[serde(skip)]
+    pub premises_derived: bool,
     /// The T–S model built from the plant's quasi-LPV form by sector nonlinearity (METHOD.md
     /// §11) instead of `A`, `B`, `memberships` and `premise`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -247,9 +251,10 @@ pub struct TsSection {
     /// What the sector construction proved and checked (set by [`TsSection::derive_sector`]).
     #[serde(skip)]
     pub sector_summary: Option<SectorSummary>,
-    /// Premises 2 … p of a `[ts.sector]` case with several premises and the fuzzy sets of every
-    /// premise (set by [`TsSection::derive_sector`]; `premise` is premise 1): the rules are the
-    /// grid of the sets (`tsmodel::RuleBase::grid`). Empty for one premise.
+    /// Every premise of a grid with its fuzzy sets (set by [`TsSection::derive_sector`] for a
+    /// `[ts.sector]` case with several premises, by [`TsSection::derive_grid`] for `premises`
+    /// written by hand; `premise` is premise 1): the rules are the grid of the sets
+    /// (`tsmodel::RuleBase::grid`). Empty for one premise.
     #[serde(skip)]
     pub grid: Vec<(PremiseSpec, Vec<Membership>)>,
     /// The rules' `A_k`, `B_k` by linearising `[ts.equations]` at one operating point per
@@ -571,6 +576,10 @@ fn matrix(origin: &str, key: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, Er
 
 /// Largest number of rules of a `[ts]` model (a `[ts.sector]` case: 2^p ≤ this, p ≤ 6).
 pub const MAX_TS_RULES: usize = 64;
+
+/// Largest number of premises of a grid written by hand (`[ts] premises`): as many as
+/// `[ts.sector]` takes (two sets each fill [`MAX_TS_RULES`]).
+pub const MAX_TS_PREMISES: usize = 6;
 
 /// Pieces of the validity domain in the coverage proof of [`TsSection::model`].
 const COVER_PIECES: usize = 4096;
@@ -914,7 +923,7 @@ impl TsSection {
     /// `[ts.sector]` or `[ts.linearization]`; an entry without sets; more than 64 rules; a mix
     /// of measured and estimated premises.
     pub fn derive_grid(&mut self, origin: &str) -> Result<(), Error> {
-        if self.premises.is_empty() {
+        if self.premises.is_empty() || self.premises_derived {
             return Ok(());
         }
         if self.premise != PremiseSpec::default() || !self.memberships.is_empty() {
@@ -931,23 +940,47 @@ impl TsSection {
                 "[ts.sector] derives its own premises, and [ts.linearization] takes one premise",
             ));
         }
-        if self.premises.len() > 10 {
+        if self.premises.len() > MAX_TS_PREMISES {
             return Err(err(
                 origin,
                 "premises",
                 format!(
-                    "{} premises: at most {MAX_TS_RULES} rules in all",
+                    "{} premises: at most {MAX_TS_PREMISES} (a [ts] model has at most {MAX_TS_RULES} rules, and the certificate's vertices grow as the cube of the rules)",
                     self.premises.len()
                 ),
             ));
         }
+        let n = self.states.len();
         let mut rules = 1usize;
         for (k, p) in self.premises.iter().enumerate() {
+            let key = format!("premises[{}]", k + 1);
             if p.memberships.is_empty() {
                 return Err(err(
                     origin,
-                    &format!("premises[{}].memberships", k + 1),
+                    &format!("{key}.memberships"),
                     "each premise needs its fuzzy sets (memberships = [...])",
+                ));
+            }
+            let spec = PremiseSpec {
+                memberships: Vec::new(),
+                ..p.clone()
+            };
+            check_premise(origin, &key, &spec, n, false)?;
+            prove_cover(
+                origin,
+                &format!("{key}.memberships"),
+                &p.memberships,
+                p.domain,
+            )?;
+            if let Some(j) = self.premises[..k].iter().position(|q| q.state == p.state) {
+                return Err(err(
+                    origin,
+                    &format!("{key}.state"),
+                    format!(
+                        "state {} is premise {} already: a grid's premises are distinct states",
+                        p.state,
+                        j + 1
+                    ),
                 ));
             }
             rules = rules.saturating_mul(p.memberships.len());
@@ -972,7 +1005,6 @@ impl TsSection {
                 "measured must be the same for every premise: the observer and the controller read all of them from the sensors or estimate all of them",
             ));
         }
-        let entries = std::mem::take(&mut self.premises);
         let split = |p: &PremiseSpec| {
             let sets = p.memberships.clone();
             let spec = PremiseSpec {
@@ -981,14 +1013,15 @@ impl TsSection {
             };
             (spec, sets)
         };
-        if entries.len() == 1 {
-            let (spec, sets) = split(&entries[0]);
+        if self.premises.len() == 1 {
+            let (spec, sets) = split(&self.premises[0]);
             self.premise = spec;
             self.memberships = sets;
         } else {
-            self.grid = entries.iter().map(split).collect();
+            self.grid = self.premises.iter().map(split).collect();
             self.premise = self.grid[0].0.clone();
         }
+        self.premises_derived = true;
         Ok(())
     }
 
@@ -1440,9 +1473,18 @@ impl TsSection {
             let mut stacked = uc.clone().insert_row(uc.nrows(), 0.0);
             stacked[(uc.nrows(), j)] = 1.0;
             if uc.nrows() == 0 || rank(&stacked) > rank(&uc) {
+                // a grid written by hand names the entry whose state it is
+                let key = match self
+                    .grid
+                    .iter()
+                    .position(|(p, _)| p.expr.is_none() && p.state == j + 1)
+                {
+                    Some(k) if self.sector.is_none() => format!("premises[{}].measured", k + 1),
+                    _ => "premise.measured".to_string(),
+                };
                 return Err(err(
                     origin,
-                    "premise.measured",
+                    &key,
                     format!(
                         "the premise uses '{}', which is not a combination of the fault-free sensors (the rows of U C, U D_f = 0): it can only be estimated; remove `measured`",
                         self.states[j].name
