@@ -12,12 +12,13 @@ const MAX_ITERATIONS: u64 = 25;
 
 /// Reports known to exceed [`MAX_ITERATIONS`], with why. Each must still end `Solved` and
 /// verified, and is listed so that the test fails once it no longer needs to be.
-const SLOW: [(&str, &str, &str); 1] = [(
-    "three-tank",
-    ".observer.lmi",
-    "well posed (Solved, no back-off) but slow: its optimum γ² + 10⁻³λ² ≈ 2.8e-4 sits four \
-     decades below the data's scale, and the observer LMI has no input-channel scaling yet",
-)];
+///
+/// None today. The three-tank observer (33 iterations) ended here until the observer LMI took
+/// the disturbance in units of unit ‖B_d‖ (24 now). The one to watch is the amplitude budget of
+/// `vehicle-afs`/`vehicle-esc` (23): it is the last certified point of a bisection, within
+/// `rel_tol` = 1e-3 of infeasibility, where the interior is thinnest, and its count moves with
+/// the data's last digits (31 with the congruence alone, before γ² was rescaled as well).
+const SLOW: [(&str, &str, &str); 0] = [];
 
 /// Every object with a `status` and `iterations` (an `LmiReport`), with its JSON path.
 fn lmi_reports(v: &Value, path: &str, out: &mut Vec<(String, Value)>) {

@@ -297,6 +297,14 @@ fn add_hinf_lmis(
     }
     // Without rule-dependent outputs one mode per observer rule j; with them one per pair
     // (j, l) of the injection's rule j and the output estimate's rule l (§3d), `ptm[j r + l]`.
+    // The disturbance enters in units that give B_d unit norm, by the exact congruence
+    // diag(I, I, I, β I) of the perturbation-variant LMI: the d column block becomes β P T Ī B_d
+    // and its diagonal −β² γ² I = −γ̃² I (`solve_hinf` makes γ̃² the solver's variable), so
+    // the interior-point solver sees blocks and a variable of one scale (a PSD cone can only
+    // be equilibrated as a whole; the three-tank's B_d = 0.0127 took 33 iterations unscaled,
+    // 24 scaled). The margin is carried over exactly: with
+    // E = diag(I, I, I, β² I), M̃ + ε E ⪯ −ε min(1, β²) I gives M ⪯ −ε I for the original M.
+    let beta_d = disturbance_scale(&plant.bd);
     let r = plant.r();
     let modes: Vec<(usize, usize)> = if outputs.is_some() {
         (0..r).flat_map(|j| (0..r).map(move |l| (j, l))).collect()
@@ -351,7 +359,8 @@ fn add_hinf_lmis(
                     let mut w = DMatrix::zeros(n, n + m + nd);
                     w.view_mut((0, 0), (n, n)).copy_from(&da);
                     w.view_mut((0, n), (n, m)).copy_from(&db);
-                    w.view_mut((0, n + m), (n, nd)).copy_from(&plant.bd);
+                    w.view_mut((0, n + m), (n, nd))
+                        .copy_from(&(&plant.bd * beta_d));
                     let mut off = pti.rmul(&w).map_err(&e)?;
                     if let Some(o) = outputs {
                         // −P T K_j (ΔC̃_il x + ΔD̃_il u) = −Y_j [ΔC̃_il ΔD̃_il 0] ω (METHOD.md §3d)
@@ -366,10 +375,18 @@ fn add_hinf_lmis(
                     let d = Expr::diag(&[
                         &lambda2.kron_left(&DMatrix::identity(n, n)),
                         &lambda2.kron_left(&DMatrix::identity(m, m)),
-                        &gamma2.kron_left(&DMatrix::identity(nd, nd)),
+                        &gamma2.kron_left(&(DMatrix::identity(nd, nd) * (beta_d * beta_d))),
                     ])
                     .neg();
-                    Expr::sym_block(&[vec![Some(&top)], vec![Some(&off.t()), Some(&d)]])
+                    let scaled =
+                        Expr::sym_block(&[vec![Some(&top)], vec![Some(&off.t()), Some(&d)]])
+                            .map_err(&e)?;
+                    let mut weight = DMatrix::identity(ne + n + m + nd, ne + n + m + nd);
+                    for k in ne + n + m..ne + n + m + nd {
+                        weight[(k, k)] = beta_d * beta_d;
+                    }
+                    scaled
+                        .add(&Expr::constant(&(weight * opts.margin)))
                         .map_err(&e)?
                 }
                 Some(p2) => {
@@ -392,8 +409,13 @@ fn add_hinf_lmis(
                     .map_err(&e)?
                 }
             };
-            prob.negative_definite(&name, lmi, opts.margin)
-                .map_err(&e)?;
+            // the augmented variant is unscaled (β = 1 there)
+            let margin = if p2.is_none() {
+                opts.margin * (beta_d * beta_d).min(1.0)
+            } else {
+                opts.margin
+            };
+            prob.negative_definite(&name, lmi, margin).map_err(&e)?;
             count += 1;
         }
     }
@@ -430,6 +452,21 @@ fn add_hinf_lmis(
     Ok(count)
 }
 
+/// `β = 1/‖B_d‖₂`: the disturbance unit that gives B_d unit norm in the observer LMI (1 when
+/// B_d is zero or not finite).
+fn disturbance_scale(bd: &DMatrix<f64>) -> f64 {
+    let norm = if bd.is_empty() {
+        0.0
+    } else {
+        bd.clone().svd(false, false).singular_values.max()
+    };
+    if norm.is_finite() && norm > 0.0 {
+        1.0 / norm
+    } else {
+        1.0
+    }
+}
+
 /// Adds the H∞ LMIs, minimises `w_γ γ² + w_λ λ²`, solves (re-centred) and rejects a point the
 /// f64 re-check does not accept. Shared by both structures.
 fn solve_hinf(
@@ -442,6 +479,8 @@ fn solve_hinf(
     outputs: Option<&OutputMismatch<'_>>,
 ) -> Result<(lmi::Solution, LmiReport), SynthError> {
     let e = step_err(step);
+    // the solver's variable is γ̃² = β² γ² (β of [`disturbance_scale`]), of unit scale
+    let beta2 = disturbance_scale(&plant.bd).powi(2);
     let count = add_hinf_lmis(
         prob,
         plant,
@@ -450,12 +489,12 @@ fn solve_hinf(
         pti,
         pe,
         &lambda2.expr(),
-        &gamma2.expr(),
+        &gamma2.expr().scale(1.0 / beta2),
         outputs,
     )?;
     let obj = gamma2
         .expr()
-        .scale(opts.weight_gamma)
+        .scale(opts.weight_gamma / beta2)
         .add(&lambda2.expr().scale(opts.weight_lambda))
         .map_err(&e)?;
     prob.minimize(obj).map_err(&e)?;
@@ -533,7 +572,7 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
     let n1 = prob.full("N1", n, p);
     let n2 = prob.full("N2", p, p);
     let lambda2 = prob.scalar("λ²");
-    let gamma2 = prob.scalar("γ²");
+    let gamma2 = prob.scalar("γ̃² = β² γ²");
     prob.positive_definite("P11 ≻ 0", p11.expr(), opts.margin)
         .map_err(&e)?;
     prob.positive_definite("P12 ≻ 0", p12.expr(), opts.margin)
@@ -617,7 +656,7 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
     Ok(ObserverDesign {
         structure: ObserverStructure::Paper,
         variant: opts.variant,
-        gamma: sol.scalar(&gamma2).max(0.0).sqrt(),
+        gamma: sol.scalar(&gamma2).max(0.0).sqrt() / disturbance_scale(&plant.bd),
         lambda: sol.scalar(&lambda2).max(0.0).sqrt(),
         det_e: e_mat.determinant(),
         cond_e,
@@ -681,7 +720,7 @@ fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDes
         .map(|j| prob.full(&format!("Y{}", j + 1), ne, p))
         .collect();
     let lambda2 = prob.scalar("λ²");
-    let gamma2 = prob.scalar("γ²");
+    let gamma2 = prob.scalar("γ̃² = β² γ²");
     prob.positive_definite("P ≻ 0", pv.expr(), opts.margin)
         .map_err(&e)?;
     let pe = pv.expr();
@@ -749,7 +788,7 @@ fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDes
     Ok(ObserverDesign {
         structure: ObserverStructure::Injection,
         variant: opts.variant,
-        gamma: sol.scalar(&gamma2).max(0.0).sqrt(),
+        gamma: sol.scalar(&gamma2).max(0.0).sqrt() / disturbance_scale(&plant.bd),
         lambda: sol.scalar(&lambda2).max(0.0).sqrt(),
         det_e: e_mat.determinant(),
         cond_e: svd.singular_values.max() / svd.singular_values.min(),
