@@ -295,16 +295,17 @@ fn add_hinf_lmis(
         prob.positive_definite("P2 ≻ 0", p2.expr(), opts.margin)
             .map_err(&e)?;
     }
-    // Without rule-dependent outputs one mode per observer rule j; with them one per pair
-    // (j, l) of the injection's rule j and the output estimate's rule l (§3d), `ptm[j r + l]`.
     // The disturbance enters in units that give B_d unit norm, by the exact congruence
     // diag(I, I, I, β I) of the perturbation-variant LMI: the d column block becomes β P T Ī B_d
     // and its diagonal −β² γ² I = −γ̃² I (`solve_hinf` makes γ̃² the solver's variable), so
     // the interior-point solver sees blocks and a variable of one scale (a PSD cone can only
     // be equilibrated as a whole; the three-tank's B_d = 0.0127 took 33 iterations unscaled,
-    // 24 scaled). The margin is carried over exactly: with
-    // E = diag(I, I, I, β² I), M̃ + ε E ⪯ −ε min(1, β²) I gives M ⪯ −ε I for the original M.
-    let beta_d = disturbance_scale(&plant.bd);
+    // 24 scaled). The margin is carried over exactly: with E = diag(I, I, I, β² I) and
+    // μ = min(1, β²), M̃ + ε (E − μ I) ⪯ −ε μ I is M̃ + ε E ⪯ 0, that is M ⪯ −ε I for the
+    // original M: the same margin, while the solver keeps one of its own.
+    let beta_d = disturbance_scale(plant, opts);
+    // Without rule-dependent outputs one mode per observer rule j; with them one per pair
+    // (j, l) of the injection's rule j and the output estimate's rule l (§3d), `ptm[j r + l]`.
     let r = plant.r();
     let modes: Vec<(usize, usize)> = if outputs.is_some() {
         (0..r).flat_map(|j| (0..r).map(move |l| (j, l))).collect()
@@ -381,12 +382,15 @@ fn add_hinf_lmis(
                     let scaled =
                         Expr::sym_block(&[vec![Some(&top)], vec![Some(&off.t()), Some(&d)]])
                             .map_err(&e)?;
-                    let mut weight = DMatrix::identity(ne + n + m + nd, ne + n + m + nd);
+                    let mu = (beta_d * beta_d).min(1.0);
+                    let mut shift = DMatrix::from_element(ne + n + m + nd, 1, 1.0 - mu);
                     for k in ne + n + m..ne + n + m + nd {
-                        weight[(k, k)] = beta_d * beta_d;
+                        shift[k] = beta_d * beta_d - mu;
                     }
                     scaled
-                        .add(&Expr::constant(&(weight * opts.margin)))
+                        .add(&Expr::constant(
+                            &(DMatrix::from_diagonal(&shift.column(0)) * opts.margin),
+                        ))
                         .map_err(&e)?
                 }
                 Some(p2) => {
@@ -409,7 +413,7 @@ fn add_hinf_lmis(
                     .map_err(&e)?
                 }
             };
-            // the augmented variant is unscaled (β = 1 there)
+            // the augmented variant is unscaled (`disturbance_scale` is 1 there)
             let margin = if p2.is_none() {
                 opts.margin * (beta_d * beta_d).min(1.0)
             } else {
@@ -452,16 +456,21 @@ fn add_hinf_lmis(
     Ok(count)
 }
 
-/// `β = 1/‖B_d‖₂`: the disturbance unit that gives B_d unit norm in the observer LMI (1 when
-/// B_d is zero or not finite).
-fn disturbance_scale(bd: &DMatrix<f64>) -> f64 {
-    let norm = if bd.is_empty() {
-        0.0
-    } else {
-        bd.clone().svd(false, false).singular_values.max()
-    };
-    if norm.is_finite() && norm > 0.0 {
-        1.0 / norm
+/// `β = 1/‖B_d‖₂` clamped to [1e-4, 1e4]: the disturbance unit that gives B_d unit norm in the
+/// perturbation-variant observer LMI; 1 for the augmented variant (not scaled) and when B_d is
+/// zero or not finite. Clamped because γ² cannot drop below about the margin ε, so a far
+/// larger β would make the scaled d block ε β² dominate instead of balancing it.
+fn disturbance_scale(plant: &Plant, opts: &ObserverOptions) -> f64 {
+    let bd = &plant.bd;
+    if opts.variant != ObserverVariant::Perturbation
+        || bd.is_empty()
+        || bd.iter().any(|v| !v.is_finite())
+    {
+        return 1.0;
+    }
+    let norm = bd.clone().svd(false, false).singular_values.max();
+    if norm > 0.0 {
+        (1.0 / norm).clamp(1e-4, 1e4)
     } else {
         1.0
     }
@@ -480,7 +489,7 @@ fn solve_hinf(
 ) -> Result<(lmi::Solution, LmiReport), SynthError> {
     let e = step_err(step);
     // the solver's variable is γ̃² = β² γ² (β of [`disturbance_scale`]), of unit scale
-    let beta2 = disturbance_scale(&plant.bd).powi(2);
+    let beta2 = disturbance_scale(plant, opts).powi(2);
     let count = add_hinf_lmis(
         prob,
         plant,
@@ -656,7 +665,7 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
     Ok(ObserverDesign {
         structure: ObserverStructure::Paper,
         variant: opts.variant,
-        gamma: sol.scalar(&gamma2).max(0.0).sqrt() / disturbance_scale(&plant.bd),
+        gamma: sol.scalar(&gamma2).max(0.0).sqrt() / disturbance_scale(plant, opts),
         lambda: sol.scalar(&lambda2).max(0.0).sqrt(),
         det_e: e_mat.determinant(),
         cond_e,
@@ -788,7 +797,7 @@ fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDes
     Ok(ObserverDesign {
         structure: ObserverStructure::Injection,
         variant: opts.variant,
-        gamma: sol.scalar(&gamma2).max(0.0).sqrt() / disturbance_scale(&plant.bd),
+        gamma: sol.scalar(&gamma2).max(0.0).sqrt() / disturbance_scale(plant, opts),
         lambda: sol.scalar(&lambda2).max(0.0).sqrt(),
         det_e: e_mat.determinant(),
         cond_e: svd.singular_values.max() / svd.singular_values.min(),
