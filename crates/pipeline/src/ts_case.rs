@@ -1353,6 +1353,24 @@ fn region_mismatch(
     )
 }
 
+/// A premise in words: `name = expr` (its expression, `|x_k|` or `x_k` by the state's name), or
+/// the expression alone when the name is empty or the same.
+fn premise_label(section: &TsSection, p: &crate::case::ts::PremiseSpec) -> String {
+    let state = &section.states[p.state - 1].name;
+    let expr = if let Some(text) = &p.expr {
+        text.clone()
+    } else if p.abs {
+        format!("|{state}|")
+    } else {
+        state.clone()
+    };
+    if p.name.is_empty() || p.name == expr {
+        expr
+    } else {
+        format!("{} = {expr}", p.name)
+    }
+}
+
 /// Whether the premise is a combination of the fault-free measurements (the rows of `U C`,
 /// METHOD.md §3b), in words: it is always scheduled on the estimate x̂ in the observer and
 /// controller and on the true state in the plant.
@@ -1377,19 +1395,7 @@ pub fn premise_statement(front: &TsFrontEnd, design: &DesignFile) -> String {
     });
     let measured =
         uc.nrows() > 0 && tsmodel::linalg::rank(&stacked, 1e-9) == tsmodel::linalg::rank(&uc, 1e-9);
-    let state = &front.section.states[p.state - 1].name;
-    let expr = if let Some(text) = &p.expr {
-        text.clone()
-    } else if p.abs {
-        format!("|{state}|")
-    } else {
-        state.clone()
-    };
-    let named = if p.name.is_empty() || p.name == expr {
-        expr
-    } else {
-        format!("{} = {expr}", p.name)
-    };
+    let named = premise_label(&front.section, p);
     let what = match &front.section.sector_summary {
         Some(sector) if sector.premises.len() > 1 => format!(
             "{} premises, each proven on the region {:?} by interval arithmetic: {}; the {} rules are the corners of their bounds (sector nonlinearity, Tanaka & Wang 2001 §2.2, METHOD.md §11; {})",
@@ -1436,15 +1442,9 @@ pub fn premise_statement(front: &TsFrontEnd, design: &DesignFile) -> String {
                 front.section.grid.len(),
                 (front.section.grid.iter())
                     .map(|(spec, sets)| {
-                        let state = &front.section.states[spec.state - 1].name;
-                        let expr = if spec.abs { format!("|{state}|") } else { state.clone() };
-                        let named = if spec.name.is_empty() || spec.name == expr {
-                            expr
-                        } else {
-                            format!("{} = {expr}", spec.name)
-                        };
                         format!(
-                            "{named} (state {}, {} sets), valid on [{}, {}]",
+                            "{} (state {}, {} sets), valid on [{}, {}]",
+                            premise_label(&front.section, spec),
                             spec.state,
                             sets.len(),
                             spec.domain[0],

@@ -27,18 +27,18 @@ pub struct TsPlant<'a, P: PremiseMap> {
     pub premise: &'a P,
 }
 
-/// The rule weights at `(x, u)` into `mu`: of the one premise, or of every premise of a grid
-/// rule base (no allocation).
+/// The rule weights at `(x, u)` into `mu`: of the one premise (`first`, when the caller has
+/// it already), or of every premise of a grid rule base (no allocation).
 fn weights_of(
     premise: &impl PremiseMap,
     rules: &tsmodel::RuleBase,
-    x: &[f64],
-    u: &[f64],
+    (x, u): (&[f64], &[f64]),
+    first: Option<f64>,
     mu: &mut [f64],
 ) -> Result<(), tsmodel::TsError> {
     let count = premise.premise_count();
     if count <= 1 && rules.premises() == 1 {
-        return rules.weights_into(premise.premise(x, u), mu);
+        return rules.weights_into(first.unwrap_or_else(|| premise.premise(x, u)), mu);
     }
     let mut z = [0.0; tsmodel::MAX_GRID_PREMISES];
     if count != rules.premises() || count > z.len() {
@@ -86,7 +86,7 @@ impl<P: PremiseMap> Plant for TsPlant<'_, P> {
             heap.resize(r, 0.0);
             &mut heap
         };
-        if weights_of(self.premise, &self.model.rules, x, u, mu).is_err() {
+        if weights_of(self.premise, &self.model.rules, (x, u), None, mu).is_err() {
             dx.iter_mut().for_each(|v| *v = f64::NAN);
             return;
         }
@@ -729,18 +729,15 @@ fn sample<P: Plant, M: PremiseMap>(
     row.resize(start + r, 0.0);
     // one premise: its weights from the value just computed (the premise costs transcendental
     // functions, and a dense trace samples 20 000 times)
-    let weights = if sys.setup.premise.premise_count() <= 1 && sys.setup.rules.premises() == 1 {
-        sys.setup.rules.weights_into(xi_true, &mut row[start..])
-    } else {
-        weights_of(
-            sys.setup.premise,
-            sys.setup.rules,
-            &w[..n],
-            &sys.u_tot,
-            &mut row[start..],
-        )
-    };
-    if weights.is_err() {
+    if weights_of(
+        sys.setup.premise,
+        sys.setup.rules,
+        (&w[..n], &sys.u_tot),
+        Some(xi_true),
+        &mut row[start..],
+    )
+    .is_err()
+    {
         row[start..].iter_mut().for_each(|v| *v = f64::NAN);
     }
     row.extend_from_slice(rt.mu());

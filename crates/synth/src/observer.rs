@@ -279,6 +279,7 @@ fn add_hinf_lmis(
     p: &Expr,
     lambda2: &Expr,
     gamma2: &Expr,
+    beta_d: f64,
     outputs: Option<&OutputMismatch<'_>>,
 ) -> Result<usize, SynthError> {
     const STEP: &str = "observer LMIs";
@@ -302,8 +303,9 @@ fn add_hinf_lmis(
     // be equilibrated as a whole; the three-tank's B_d = 0.0127 took 33 iterations unscaled,
     // 24 scaled). The margin is carried over exactly: with E = diag(I, I, I, β² I) and
     // μ = min(1, β²), M̃ + ε (E − μ I) ⪯ −ε μ I is M̃ + ε E ⪯ 0, that is M ⪯ −ε I for the
-    // original M: the same margin, while the solver keeps one of its own.
-    let beta_d = disturbance_scale(plant, opts);
+    // original M: the same margin, while the solver keeps one of its own. (β = 1 for the
+    // augmented variant, whose LMI below is not scaled: μ = 1 there.)
+    let mu = (beta_d * beta_d).min(1.0);
     // Without rule-dependent outputs one mode per observer rule j; with them one per pair
     // (j, l) of the injection's rule j and the output estimate's rule l (§3d), `ptm[j r + l]`.
     let r = plant.r();
@@ -382,7 +384,6 @@ fn add_hinf_lmis(
                     let scaled =
                         Expr::sym_block(&[vec![Some(&top)], vec![Some(&off.t()), Some(&d)]])
                             .map_err(&e)?;
-                    let mu = (beta_d * beta_d).min(1.0);
                     let mut shift = DMatrix::from_element(ne + n + m + nd, 1, 1.0 - mu);
                     for k in ne + n + m..ne + n + m + nd {
                         shift[k] = beta_d * beta_d - mu;
@@ -413,13 +414,8 @@ fn add_hinf_lmis(
                     .map_err(&e)?
                 }
             };
-            // the augmented variant is unscaled (`disturbance_scale` is 1 there)
-            let margin = if p2.is_none() {
-                opts.margin * (beta_d * beta_d).min(1.0)
-            } else {
-                opts.margin
-            };
-            prob.negative_definite(&name, lmi, margin).map_err(&e)?;
+            prob.negative_definite(&name, lmi, opts.margin * mu)
+                .map_err(&e)?;
             count += 1;
         }
     }
@@ -477,7 +473,8 @@ fn disturbance_scale(plant: &Plant, opts: &ObserverOptions) -> f64 {
 }
 
 /// Adds the H∞ LMIs, minimises `w_γ γ² + w_λ λ²`, solves (re-centred) and rejects a point the
-/// f64 re-check does not accept. Shared by both structures.
+/// f64 re-check does not accept; returns the solution, its report and γ (in the caller's
+/// units: the solver's variable is γ̃² = β² γ²). Shared by both structures.
 fn solve_hinf(
     prob: &mut Problem,
     plant: &Plant,
@@ -486,10 +483,11 @@ fn solve_hinf(
     (lambda2, gamma2): (&lmi::Var, &lmi::Var),
     step: &'static str,
     outputs: Option<&OutputMismatch<'_>>,
-) -> Result<(lmi::Solution, LmiReport), SynthError> {
+) -> Result<(lmi::Solution, LmiReport, f64), SynthError> {
     let e = step_err(step);
     // the solver's variable is γ̃² = β² γ² (β of [`disturbance_scale`]), of unit scale
-    let beta2 = disturbance_scale(plant, opts).powi(2);
+    let beta_d = disturbance_scale(plant, opts);
+    let beta2 = beta_d * beta_d;
     let count = add_hinf_lmis(
         prob,
         plant,
@@ -499,6 +497,7 @@ fn solve_hinf(
         pe,
         &lambda2.expr(),
         &gamma2.expr().scale(1.0 / beta2),
+        beta_d,
         outputs,
     )?;
     let obj = gamma2
@@ -513,7 +512,8 @@ fn solve_hinf(
     if !lmi.verified {
         return Err(infeasible(step, &lmi));
     }
-    Ok((sol, lmi))
+    let gamma = sol.scalar(gamma2).max(0.0).sqrt() / beta_d;
+    Ok((sol, lmi, gamma))
 }
 
 fn check_options(opts: &ObserverOptions) -> Result<(), SynthError> {
@@ -613,7 +613,7 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
     ])
     .map_err(&e)?;
     let pe = Expr::diag(&[&p11e, &p12e]);
-    let (sol, lmi) = solve_hinf(
+    let (sol, lmi, gamma) = solve_hinf(
         &mut prob,
         plant,
         opts,
@@ -665,7 +665,7 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
     Ok(ObserverDesign {
         structure: ObserverStructure::Paper,
         variant: opts.variant,
-        gamma: sol.scalar(&gamma2).max(0.0).sqrt() / disturbance_scale(plant, opts),
+        gamma,
         lambda: sol.scalar(&lambda2).max(0.0).sqrt(),
         det_e: e_mat.determinant(),
         cond_e,
@@ -754,7 +754,7 @@ fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDes
     let mismatch = proj
         .as_ref()
         .map(|proj| OutputMismatch { y: &y_exprs, proj });
-    let (sol, lmi) = solve_hinf(
+    let (sol, lmi, gamma) = solve_hinf(
         &mut prob,
         plant,
         opts,
@@ -797,7 +797,7 @@ fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDes
     Ok(ObserverDesign {
         structure: ObserverStructure::Injection,
         variant: opts.variant,
-        gamma: sol.scalar(&gamma2).max(0.0).sqrt() / disturbance_scale(plant, opts),
+        gamma,
         lambda: sol.scalar(&lambda2).max(0.0).sqrt(),
         det_e: e_mat.determinant(),
         cond_e: svd.singular_values.max() / svd.singular_values.min(),

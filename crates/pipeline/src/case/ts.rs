@@ -950,6 +950,15 @@ impl TsSection {
                 ),
             ));
         }
+        // an entry as premise and sets
+        let split = |p: &PremiseSpec| {
+            let sets = p.memberships.clone();
+            let spec = PremiseSpec {
+                memberships: Vec::new(),
+                ..p.clone()
+            };
+            (spec, sets)
+        };
         let n = self.states.len();
         let mut rules = 1usize;
         for (k, p) in self.premises.iter().enumerate() {
@@ -961,17 +970,9 @@ impl TsSection {
                     "each premise needs its fuzzy sets (memberships = [...])",
                 ));
             }
-            let spec = PremiseSpec {
-                memberships: Vec::new(),
-                ..p.clone()
-            };
+            let (spec, sets) = split(p);
             check_premise(origin, &key, &spec, n, false)?;
-            prove_cover(
-                origin,
-                &format!("{key}.memberships"),
-                &p.memberships,
-                p.domain,
-            )?;
+            prove_cover(origin, &format!("{key}.memberships"), &sets, p.domain)?;
             if let Some(j) = self.premises[..k].iter().position(|q| q.state == p.state) {
                 return Err(err(
                     origin,
@@ -1005,14 +1006,6 @@ impl TsSection {
                 "measured must be the same for every premise: the observer and the controller read all of them from the sensors or estimate all of them",
             ));
         }
-        let split = |p: &PremiseSpec| {
-            let sets = p.memberships.clone();
-            let spec = PremiseSpec {
-                memberships: Vec::new(),
-                ..p.clone()
-            };
-            (spec, sets)
-        };
         if self.premises.len() == 1 {
             let (spec, sets) = split(&self.premises[0]);
             self.premise = spec;
