@@ -289,6 +289,31 @@ fn the_hand_written_premises_are_checked_naming_the_key() {
         ),
         "premises[2].expr",
     );
+    // premises beside [ts.sector], more than 6 premises, a measured premise that is not
+    let sector = "\n[ts.sector]\npremises = [{ name = \"z\", expr = \"abs(x)\" }]\nregion = [[-1.0, 1.0], [-2.0, 2.0]]\nA = [[\"0\", \"1\"], [\"-1\", \"-z\"]]\nB = [[\"0\"], [\"1\"]]\n";
+    refused(
+        format!("{CASE}{sector}"),
+        "[ts.sector] derives its own premises",
+    );
+    let entry = "{ name = \"p\", state = 1, domain = [0.0, 1.0], memberships = [{ kind = \"sector\", lo = 0.0, hi = 1.0, upper = false }] },\n";
+    refused(
+        CASE.replace(
+            "premises = [\n",
+            &format!("premises = [\n{}", entry.repeat(5)),
+        ),
+        "7 premises: at most 6",
+    );
+    refused(
+        CASE.replace(
+            "state = 1, abs = true,",
+            "state = 1, abs = true, measured = true,",
+        )
+        .replace(
+            "state = 2, abs = true,",
+            "state = 2, abs = true, measured = true,",
+        ),
+        "premises[2].measured",
+    );
     // measured for one premise only
     refused(
         CASE.replace(
