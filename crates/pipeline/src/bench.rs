@@ -154,6 +154,7 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
             t_ibar: &obs.t * &obs.i_bar,
             k: ctl.k.clone(),
             premise_measured: false,
+            rule_outputs: None,
         };
         let t0 = Instant::now();
         certify(&data, CertLaw::Ftc, None, case.certificate.margin)?;

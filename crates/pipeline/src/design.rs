@@ -8,7 +8,7 @@ use crate::Error;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
-use synth::certificate::{certify, Certificate, Law, LoopData};
+use synth::certificate::{certify, Certificate, Law, LoopData, LoopOutputs};
 use synth::controller::{design_controller_robust, ControllerDesign};
 use synth::descriptor::Plant;
 use synth::observer::{design_observer, ObserverDesign};
@@ -764,6 +764,11 @@ fn closed_loop(
         t_ibar: &observer.t * &observer.i_bar,
         k: k.to_vec(),
         premise_measured,
+        // with rule-dependent outputs (§3d) the certificate runs on the observer's pair matrices
+        rule_outputs: observer.rule_outputs.as_ref().map(|o| LoopOutputs {
+            tm_pairs: o.m_pairs.iter().map(|m| &observer.t * m).collect(),
+            tk: observer.k.iter().map(|k| &observer.t * k).collect(),
+        }),
     }
 }
 

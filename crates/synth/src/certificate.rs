@@ -5,6 +5,8 @@
 //! `ė = T M_j e + TĪ [(ΔA_ij + ΔB_ij K_k C) x + ΔB_ij K_k D_f ℓ e + B_d d]`,
 //! `ẋ = (A_i + B_i K_k C) x + B_i K_k D_f ℓ e + B_d d`.
 //! No-FTC law `u = Σ_k μ̂_k K_k y`: the fault is an input, `[ė; ẋ]` driven by `(d, f)`.
+//! With rule-dependent outputs (METHOD.md §3d, §6b) two more indices enter: the plant vertex
+//! v' whose output map the law reads and the observer's output rule l ([`closed_loop_vertices`]).
 //!
 //! For every vertex, with one common P: `[[He(P A_cl) + C_zᵀ C_z, P B_cl], [*, −η² I]] ≺ 0`,
 //! minimise η — solved in the scaled coordinates of `crate::scaling` (an exact congruence that
@@ -49,6 +51,31 @@ pub struct LoopData {
     /// rule is the plant vertex's own rule occur (`j = rule(i)`); `false`: every (i, j, k).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub premise_measured: bool,
+    /// The observer's matrices for rule-dependent outputs (METHOD.md §3d), required exactly when
+    /// the plant has them ([`Plant::outputs`]); then `tm` is not used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rule_outputs: Option<LoopOutputs>,
+}
+
+/// The §3d observer in the closed loop (METHOD.md §6b): its error dynamics are
+/// `ė = Σ_v Σ_j Σ_l μ_v μ̂_j μ̂_l [T M_jl e + T Ī (ΔA_vj x + ΔB_vj u + B_d d) − T K_j (C̃_v − C̃_l) x]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LoopOutputs {
+    /// T M_jl for every observer pair, j-major (index `j r + l`), M_jl = Ã_j − K_j [C̃_l D_f].
+    #[serde(with = "tsmodel::rows::list")]
+    pub tm_pairs: Vec<DMatrix<f64>>,
+    /// T K_j per observer rule ((n+s) × p).
+    #[serde(with = "tsmodel::rows::list")]
+    pub tk: Vec<DMatrix<f64>>,
+}
+
+/// Indices of a closed-loop vertex's outputs (METHOD.md §6b).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct OutputIndices {
+    /// The plant vertex v' whose output map the law reads (u = K_k (C_v' x + …)).
+    pub vertex: usize,
+    /// The observer's output rule l (ŷ = Σ_l μ̂_l C̃_l x̂ + D_f f̂).
+    pub rule: usize,
 }
 
 /// One closed-loop vertex.
@@ -60,6 +87,9 @@ pub struct Vertex {
     pub j: usize,
     /// Controller rule.
     pub k: usize,
+    /// With rule-dependent outputs, the output indices (v', l); `None` with a common C.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outputs: Option<OutputIndices>,
     /// A_cl.
     #[serde(with = "tsmodel::rows")]
     pub a: DMatrix<f64>,
@@ -126,8 +156,16 @@ pub fn closed_loop_vertices(data: &LoopData, law: Law) -> Result<Vec<Vertex>, Sy
             });
         }
     }
+    let outputs = loop_outputs(data)?;
     let mut ell = DMatrix::zeros(s, ne);
     ell.view_mut((0, n), (s, s)).fill_with_identity();
+    // (v', l) pairs: with a common C one pair that changes nothing
+    let output_pairs: Vec<Option<OutputIndices>> = match &outputs {
+        None => vec![None],
+        Some(_) => (0..pl.vertices.len())
+            .flat_map(|vertex| (0..pl.r()).map(move |rule| Some(OutputIndices { vertex, rule })))
+            .collect(),
+    };
     let mut out = Vec::new();
     for (i, v) in pl.vertices.iter().enumerate() {
         for j in 0..pl.r() {
@@ -137,43 +175,159 @@ pub fn closed_loop_vertices(data: &LoopData, law: Law) -> Result<Vec<Vertex>, Sy
             }
             let da = &v.a - &pl.a[j];
             let db = &v.b - &pl.b[j];
-            for (k, kk) in data.k.iter().enumerate() {
-                let kc = kk * &pl.c;
-                let kdf = kk * &pl.df;
-                let mut a = DMatrix::zeros(ne + n, ne + n);
-                let (ee, ex, xe, xx);
-                match law {
-                    Law::Ftc => {
-                        ee = &data.tm[j] + &data.t_ibar * &db * &kdf * &ell;
-                        xe = &v.b * &kdf * &ell;
+            for &oi in &output_pairs {
+                // the map the law reads, and the observer's error matrix and output mismatch
+                let (c_law, tm, mismatch) = match (&outputs, oi) {
+                    (Some(o), Some(oi)) => (
+                        match law {
+                            // y − D_f f̂ = C̃_v' x + D_f ℓ e (§3d: f' absorbs the rest)
+                            Law::Ftc => &o.c_tilde_vertex[oi.vertex],
+                            // y = C_v' x + D_f f, the fault itself the input
+                            Law::NoFtc => &o.c_vertex[oi.vertex],
+                        },
+                        &o.tm_pairs[j * pl.r() + oi.rule],
+                        Some(&o.tk[j] * (&o.c_tilde_vertex[i] - &o.c_tilde_rule[oi.rule])),
+                    ),
+                    _ => (&pl.c, &data.tm[j], None),
+                };
+                for (k, kk) in data.k.iter().enumerate() {
+                    let kc = kk * c_law;
+                    let kdf = kk * &pl.df;
+                    let mut a = DMatrix::zeros(ne + n, ne + n);
+                    let (ee, mut ex, xe, xx);
+                    match law {
+                        Law::Ftc => {
+                            ee = tm + &data.t_ibar * &db * &kdf * &ell;
+                            xe = &v.b * &kdf * &ell;
+                        }
+                        Law::NoFtc => {
+                            ee = tm.clone();
+                            xe = DMatrix::zeros(n, ne);
+                        }
                     }
-                    Law::NoFtc => {
-                        ee = data.tm[j].clone();
-                        xe = DMatrix::zeros(n, ne);
+                    ex = &data.t_ibar * (&da + &db * &kc);
+                    if let Some(mm) = &mismatch {
+                        ex -= mm;
                     }
+                    xx = &v.a + &v.b * &kc;
+                    a.view_mut((0, 0), (ne, ne)).copy_from(&ee);
+                    a.view_mut((0, ne), (ne, n)).copy_from(&ex);
+                    a.view_mut((ne, 0), (n, ne)).copy_from(&xe);
+                    a.view_mut((ne, ne), (n, n)).copy_from(&xx);
+                    let nd = pl.nd();
+                    let cols = if law == Law::Ftc { nd } else { nd + s };
+                    let mut b = DMatrix::zeros(ne + n, cols);
+                    b.view_mut((0, 0), (ne, nd))
+                        .copy_from(&(&data.t_ibar * &pl.bd));
+                    b.view_mut((ne, 0), (n, nd)).copy_from(&pl.bd);
+                    if law == Law::NoFtc {
+                        b.view_mut((0, nd), (ne, s))
+                            .copy_from(&(&data.t_ibar * &db * &kdf));
+                        b.view_mut((ne, nd), (n, s)).copy_from(&(&v.b * &kdf));
+                    }
+                    out.push(Vertex {
+                        i,
+                        j,
+                        k,
+                        outputs: oi,
+                        a,
+                        b,
+                    });
                 }
-                ex = &data.t_ibar * (&da + &db * &kc);
-                xx = &v.a + &v.b * &kc;
-                a.view_mut((0, 0), (ne, ne)).copy_from(&ee);
-                a.view_mut((0, ne), (ne, n)).copy_from(&ex);
-                a.view_mut((ne, 0), (n, ne)).copy_from(&xe);
-                a.view_mut((ne, ne), (n, n)).copy_from(&xx);
-                let nd = pl.nd();
-                let cols = if law == Law::Ftc { nd } else { nd + s };
-                let mut b = DMatrix::zeros(ne + n, cols);
-                b.view_mut((0, 0), (ne, nd))
-                    .copy_from(&(&data.t_ibar * &pl.bd));
-                b.view_mut((ne, 0), (n, nd)).copy_from(&pl.bd);
-                if law == Law::NoFtc {
-                    b.view_mut((0, nd), (ne, s))
-                        .copy_from(&(&data.t_ibar * &db * &kdf));
-                    b.view_mut((ne, nd), (n, s)).copy_from(&(&v.b * &kdf));
-                }
-                out.push(Vertex { i, j, k, a, b });
             }
         }
     }
     Ok(out)
+}
+
+/// The output maps of a loop with rule-dependent outputs (METHOD.md §3d, §6b).
+struct OutputMaps {
+    /// C_v per plant vertex, as the sensors read it.
+    c_vertex: Vec<DMatrix<f64>>,
+    /// C̃_v = C + (I − Π)(C_v − C) per plant vertex.
+    c_tilde_vertex: Vec<DMatrix<f64>>,
+    /// C̃_l per rule.
+    c_tilde_rule: Vec<DMatrix<f64>>,
+    /// T K_j per observer rule.
+    tk: Vec<DMatrix<f64>>,
+    /// T M_jl per observer pair, j-major.
+    tm_pairs: Vec<DMatrix<f64>>,
+}
+
+/// Checks the loop's rule-dependent outputs against its plant and returns the maps the vertices
+/// use; `None` with a common C.
+fn loop_outputs(data: &LoopData) -> Result<Option<OutputMaps>, SynthError> {
+    let pl = &data.plant;
+    let invalid = |what: String| SynthError::Invalid {
+        step: "closed loop".into(),
+        what,
+    };
+    let (plant_outputs, lo) = match (&pl.outputs, &data.rule_outputs) {
+        (None, None) => return Ok(None),
+        (Some(o), Some(lo)) => (o, lo),
+        (Some(_), None) => {
+            return Err(invalid(
+                "the plant has rule-dependent outputs (METHOD.md §3d) but the loop has no rule_outputs (the observer's T M_jl and T K_j)".into(),
+            ))
+        }
+        (None, Some(_)) => {
+            return Err(invalid(
+                "rule_outputs are given but the plant has one common C".into(),
+            ))
+        }
+    };
+    if data.premise_measured {
+        return Err(invalid(
+            "a measured premise with rule-dependent outputs is not supported (a fixed reading of y does not measure C_j − C)".into(),
+        ));
+    }
+    // u = K y_c reads y; a feedthrough D would make it an algebraic loop u = K (C x + D u)
+    if let Some((what, _)) = [
+        ("D_j", &plant_outputs.d),
+        ("vertex D_v", &plant_outputs.vertex_d),
+    ]
+    .into_iter()
+    .flat_map(|(what, list)| list.iter().map(move |d| (what, d)))
+    .find(|(_, d)| d.iter().any(|x| *x != 0.0))
+    {
+        return Err(invalid(format!(
+            "the static output-feedback certificate takes rule-dependent outputs without feedthrough; {what} is not zero (u = K y would be an algebraic loop)"
+        )));
+    }
+    let (n, s, p, r) = (pl.n(), pl.s(), pl.p(), pl.r());
+    let ne = n + s;
+    let dim = |what: String| SynthError::Dimension {
+        step: "closed loop".into(),
+        what,
+    };
+    if lo.tm_pairs.len() != r * r || lo.tk.len() != r {
+        return Err(dim(format!(
+            "rule_outputs: {} pair matrices T M_jl and {} T K_j for {r} rules (expected {} and {r})",
+            lo.tm_pairs.len(),
+            lo.tk.len(),
+            r * r
+        )));
+    }
+    if let Some(q) = lo.tm_pairs.iter().position(|m| m.shape() != (ne, ne)) {
+        return Err(dim(format!(
+            "rule_outputs: T M_{}{} is not {ne}×{ne}",
+            q / r + 1,
+            q % r + 1
+        )));
+    }
+    if let Some(j) = lo.tk.iter().position(|m| m.shape() != (ne, p)) {
+        return Err(dim(format!("rule_outputs: T K_{} is not {ne}×{p}", j + 1)));
+    }
+    let projected = pl.projected_outputs().ok_or_else(|| {
+        invalid("D_f has no left inverse, so the outputs cannot be projected (§3d)".into())
+    })?;
+    Ok(Some(OutputMaps {
+        c_vertex: plant_outputs.vertex_c.clone(),
+        c_tilde_vertex: projected.vertex_c,
+        c_tilde_rule: projected.c,
+        tk: lo.tk.clone(),
+        tm_pairs: lo.tm_pairs.clone(),
+    }))
 }
 
 /// Certificate of one law.
@@ -283,12 +437,22 @@ pub fn certify(
     let bv: Vec<&DMatrix<f64>> = vertices.iter().map(|v| &v.b).collect();
     let names = |idx: usize| {
         let v = &vertices[idx];
-        format!(
-            "certificate vertex (i={}, j={}, k={})",
-            v.i + 1,
-            v.j + 1,
-            v.k + 1
-        )
+        match v.outputs {
+            None => format!(
+                "certificate vertex (i={}, j={}, k={})",
+                v.i + 1,
+                v.j + 1,
+                v.k + 1
+            ),
+            Some(o) => format!(
+                "certificate vertex (i={}, j={}, k={}, outputs of vertex {}, observer output rule {})",
+                v.i + 1,
+                v.j + 1,
+                v.k + 1,
+                o.vertex + 1,
+                o.rule + 1
+            ),
+        }
     };
     let recheck = |d: &Dissipation| {
         vertices

@@ -29,6 +29,8 @@ pub(crate) struct LoopDataRaw {
     k: Vec<DMatrix<f64>>,
     #[serde(default)]
     premise_measured: bool,
+    #[serde(default)]
+    rule_outputs: Option<crate::certificate::LoopOutputs>,
 }
 
 impl TryFrom<LoopDataRaw> for LoopData {
@@ -41,6 +43,7 @@ impl TryFrom<LoopDataRaw> for LoopData {
             t_ibar: raw.t_ibar,
             k: raw.k,
             premise_measured: raw.premise_measured,
+            rule_outputs: raw.rule_outputs,
         };
         check_loop_data(&data)?;
         Ok(data)
@@ -95,13 +98,25 @@ pub fn check_loop_data(data: &LoopData) -> Result<(), SynthError> {
     for (k, kk) in data.k.iter().enumerate() {
         shape(format!("k[{k}] (K_{})", k + 1), kk, m, p)?;
     }
-    let vertices = pl.vertices.len().saturating_mul(r).saturating_mul(r);
+    // rule-dependent outputs add the output vertex v' and the observer's output rule l (§6b)
+    let outputs = if pl.outputs.is_some() {
+        pl.vertices.len().saturating_mul(r)
+    } else {
+        1
+    };
+    let vertices = pl
+        .vertices
+        .len()
+        .saturating_mul(r)
+        .saturating_mul(r)
+        .saturating_mul(outputs);
     if vertices > MAX_LOOP_VERTICES {
         return Err(SynthError::Dimension {
             step: "loop data".into(),
             what: format!(
-                "{} plant vertices × {r}² rules = {vertices} closed-loop vertices, at most {MAX_LOOP_VERTICES} are supported",
-                pl.vertices.len()
+                "{} plant vertices × {r}² rules{} = {vertices} closed-loop vertices, at most {MAX_LOOP_VERTICES} are supported",
+                pl.vertices.len(),
+                if outputs > 1 { format!(" × {outputs} output pairs") } else { String::new() }
             ),
         });
     }

@@ -18,6 +18,7 @@ fn vertex(a: DMatrix<f64>, b: DMatrix<f64>) -> Vertex {
         i: 0,
         j: 0,
         k: 0,
+        outputs: None,
         a,
         b,
     }

@@ -57,6 +57,7 @@ fn a_measured_premise_with_a_rule_without_vertices_is_refused_naming_the_rule() 
         t_ibar: &o.t * &o.i_bar,
         k: vec![DMatrix::zeros(1, 3); 2],
         premise_measured: true,
+        rule_outputs: None,
     };
     let e = closed_loop_vertices(&data, Law::Ftc)
         .unwrap_err()

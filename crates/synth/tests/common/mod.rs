@@ -71,6 +71,7 @@ pub fn vehicle_like_loop(gain: f64, twin: f64) -> synth::certificate::LoopData {
         t_ibar: &obs.t * &obs.i_bar,
         k: vec![k.clone(), k * (1.0 + twin)],
         premise_measured: false,
+        rule_outputs: None,
         plant,
     }
 }
