@@ -191,6 +191,7 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
                 premise: &fit.vehicle,
                 rules: &ts.rules,
                 c: &ts.c,
+                rule_c: None,
                 df: &ts.df,
                 runtime,
                 scenario: &scenario,

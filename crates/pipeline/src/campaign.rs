@@ -569,6 +569,7 @@ pub fn run_one(
             premise: nominal,
             rules: &ts.rules,
             c: &ts.c,
+            rule_c: None,
             df: &ts.df,
             runtime,
             scenario: &compiled,

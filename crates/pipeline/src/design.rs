@@ -786,6 +786,16 @@ pub fn designed_law<'a>(
         h: &observer.h,
         k: &controller.k,
         measured_premise: None,
+        // rule-dependent outputs (§3d): the observer runs in its x̂-form
+        outputs: observer
+            .rule_outputs
+            .as_ref()
+            .map(|o| sim::runtime::DesignedOutputs {
+                a_tilde: &o.a_tilde,
+                k: &observer.k,
+                c: &o.c_tilde,
+                d: &o.d_tilde,
+            }),
     }
 }
 

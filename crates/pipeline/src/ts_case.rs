@@ -21,7 +21,7 @@ use sim::run::{
 use sim::runtime::ObserverController;
 use std::collections::BTreeMap;
 use synth::controller::design_controller_robust;
-use synth::descriptor::Plant;
+use synth::descriptor::{Plant, RuleOutputs};
 use tsmodel::TsModel;
 
 /// What the front end of a `[ts]` case yields: the T–S model (design model and simulated
@@ -37,6 +37,10 @@ pub struct TsFrontEnd {
     /// The nonlinear plant of `[ts.equations]`, when the simulations run on it (the case has
     /// the section and `[simulation]` does not choose `plant = "ts"`).
     pub equations: Option<EquationPlant>,
+    /// One output map per rule (`[ts] C` as a list, METHOD.md §3d): the sensors read
+    /// `y = Σ_i μ_i C_i x + D_f f`, and `model.c` is their mean, the reference map. `None`:
+    /// one C.
+    pub rule_c: Option<Vec<DMatrix<f64>>>,
 }
 
 impl TsFrontEnd {
@@ -96,11 +100,13 @@ pub fn front_end(case: &Case) -> Result<TsFrontEnd, Error> {
         PlantChoice::Nonlinear => section.equation_plant(&origin)?,
         PlantChoice::Ts => None,
     };
+    let rule_c = section.rule_output_maps(&origin)?;
     Ok(TsFrontEnd {
         model,
         premise: section.premise_map(&origin)?,
         section,
         equations,
+        rule_c,
     })
 }
 
@@ -119,13 +125,35 @@ pub struct TsDesignOutcome {
 /// Bad input of the front end; the first stage that fails.
 pub fn run_ts_design(case: &Case) -> Result<TsDesignOutcome, Error> {
     let front = front_end(case)?;
-    let plant = Plant::from_ts(&front.model, &[])?;
+    let mut plant = Plant::from_ts(&front.model, &[])?;
+    if let Some(maps) = &front.rule_c {
+        // the sensors' maps per rule (§3d); the plant's vertices are its rules
+        let (p, m) = (plant.p(), plant.m());
+        let vertex_c = plant
+            .vertices
+            .iter()
+            .map(|v| maps[v.rule].clone())
+            .collect();
+        let vertex_d = vec![DMatrix::zeros(p, m); plant.vertices.len()];
+        plant = plant.with_outputs(RuleOutputs {
+            c: maps.clone(),
+            d: vec![DMatrix::zeros(p, m); maps.len()],
+            vertex_c,
+            vertex_d,
+        })?;
+    }
     let controller = |plant: &Plant| {
         Ok((
             design_controller_robust(&plant.a, &plant.b, &[], &plant.c, &case.controller)?,
             None,
         ))
     };
+    if front.section.premise.measured && front.rule_c.is_some() {
+        return Err(Error::Input(format!(
+            "case '{}': [ts] premise.measured: the sensors' maps depend on the rule ([ts] C is one matrix per rule, METHOD.md §3d), so no fixed combination of y reads the premise's states; remove `measured`",
+            case.name
+        )));
+    }
     let measured = if front.section.premise.measured {
         let states = front
             .section
@@ -171,7 +199,7 @@ pub fn stored_design_for(
 ) -> Result<Option<String>, Error> {
     check_premise_reading(stored, &front.section)
         .map_err(|e| Error::Input(format!("{origin}: {e}")))?;
-    let mismatch = design_mismatch(stored, &front.model);
+    let mismatch = design_mismatch(stored, &front.model, front.rule_c.as_deref());
     if let (Some(what), false) = (&mismatch, plant_differs) {
         return Err(Error::Input(format!(
             "{origin}: made for another plant than case '{}' (design for '{}'): {what}; pass --plant-differs (Python: plant_differs=True) if that is the point",
@@ -208,7 +236,11 @@ pub fn check_premise_reading(design: &DesignFile, section: &TsSection) -> Result
 }
 
 /// How a stored design's plant differs from a `[ts]` case's model (`None`: it is the same).
-pub fn design_mismatch(design: &DesignFile, model: &TsModel) -> Option<String> {
+pub fn design_mismatch(
+    design: &DesignFile,
+    model: &TsModel,
+    rule_c: Option<&[DMatrix<f64>]>,
+) -> Option<String> {
     let p = &design.plant;
     let same = |a: &DMatrix<f64>, b: &DMatrix<f64>| a.shape() == b.shape() && a == b;
     let list_same = |a: &[DMatrix<f64>], b: &[DMatrix<f64>]| {
@@ -229,6 +261,15 @@ pub fn design_mismatch(design: &DesignFile, model: &TsModel) -> Option<String> {
         if !same(a, b) {
             what.push(name);
         }
+    }
+    let stored_rule_c = p.outputs.as_ref().map(|o| o.c.as_slice());
+    let same_rule_c = match (stored_rule_c, rule_c) {
+        (None, None) => true,
+        (Some(a), Some(b)) => list_same(a, b),
+        _ => false,
+    };
+    if !same_rule_c {
+        what.push("the per-rule C_i");
     }
     (!what.is_empty()).then(|| format!("{} differ", what.join(", ")))
 }
@@ -334,6 +375,7 @@ fn one_loop<P: sim::run::Plant>(
         premise: &front.premise,
         rules: &model.rules,
         c: &model.c,
+        rule_c: front.rule_c.as_deref(),
         df: &model.df,
         runtime,
         scenario,
@@ -1393,8 +1435,10 @@ pub fn premise_statement(front: &TsFrontEnd, design: &DesignFile) -> String {
             0.0
         }
     });
-    let measured =
-        uc.nrows() > 0 && tsmodel::linalg::rank(&stacked, 1e-9) == tsmodel::linalg::rank(&uc, 1e-9);
+    // with per-rule output maps the reference C is no sensor's map: nothing is claimed measured
+    let measured = front.rule_c.is_none()
+        && uc.nrows() > 0
+        && tsmodel::linalg::rank(&stacked, 1e-9) == tsmodel::linalg::rank(&uc, 1e-9);
     let named = premise_label(&front.section, p);
     let what = match &front.section.sector_summary {
         Some(sector) if sector.premises.len() > 1 => format!(
@@ -1468,7 +1512,14 @@ pub fn premise_statement(front: &TsFrontEnd, design: &DesignFile) -> String {
     } else {
         "not measured fault-free: estimated (the observer and the controller schedule on x̂, the plant on the true state; METHOD.md §4)"
     };
-    format!("{what}: {how}")
+    let outputs = match &front.rule_c {
+        Some(maps) => format!(
+            ". The sensors' map depends on the rule (one C_i per rule, {} maps, METHOD.md §3d): the plant reads y = Σ_i μ_i C_i x + D_f f with the true weights, the observer runs in its x̂-form with the estimated ones and is designed for every pair of them, and the certificate covers every pair of true and estimated output maps (§6b); the controller is designed on their mean (§5) and certified on all of them",
+            maps.len()
+        ),
+        None => String::new(),
+    };
+    format!("{what}: {how}{outputs}")
 }
 
 /// Runs every stage of a `[ts]` case: design, the five runs and the campaign when the case has
@@ -1611,9 +1662,20 @@ pub fn html(case: &Case, p: &TsPipeline, svgs: &[(String, String)]) -> String {
             report::html::matrix_text(&rows(b))
         );
     }
+    match &front.rule_c {
+        None => text += &format!("C =\n{}\n", report::html::matrix_text(&rows(&model.c))),
+        Some(maps) => {
+            for (i, c) in maps.iter().enumerate() {
+                text += &format!("C_{} =\n{}\n", i + 1, report::html::matrix_text(&rows(c)));
+            }
+            text += &format!(
+                "C (their mean, the reference map of METHOD.md §3d) =\n{}\n",
+                report::html::matrix_text(&rows(&model.c))
+            );
+        }
+    }
     text += &format!(
-        "C =\n{}\nB_d =\n{}\nD_f =\n{}\n",
-        report::html::matrix_text(&rows(&model.c)),
+        "B_d =\n{}\nD_f =\n{}\n",
         report::html::matrix_text(&rows(&model.bd)),
         report::html::matrix_text(&rows(&model.df))
     );

@@ -263,14 +263,14 @@ fn the_hand_written_premises_are_checked_naming_the_key() {
         CASE.replace("domain = [0.0, 2.0]", "domain = [-1.0, 2.0]"),
         "premises[2].domain",
     );
-    // a rule-dependent C_i is refused with the reason; a NaN in C is still named as such
+    // per-rule maps must be one per rule of the grid; a NaN in C is still named as such
     let c = "C = [[1.0, 0.0], [0.0, 1.0]]";
     refused(
         CASE.replace(
             c,
             "C = [[[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]]]",
         ),
-        "(a rule-dependent C_i) is not supported",
+        "C: 2 matrices for the 4 rules of A",
     );
     refused(
         CASE.replace(c, "C = [[1.0, nan], [0.0, 1.0]]"),

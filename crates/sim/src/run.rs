@@ -465,8 +465,13 @@ pub struct LoopSetup<'a, P: Plant, M: PremiseMap> {
     pub premise: &'a M,
     /// Rule base (true weights in traces).
     pub rules: &'a tsmodel::RuleBase,
-    /// C.
+    /// C (with `rule_c`, the reference map of METHOD.md §3d, which the effective fault
+    /// D_f⁺ (y − C x) is taken against).
     pub c: &'a DMatrix<f64>,
+    /// Rule-dependent outputs `y = Σ_i μ_i(x) C_i x + D_f f` (METHOD.md §3d), one `C_i` per
+    /// rule, weighted by the true premise at the plant's state and the known input; `None`:
+    /// `y = C x + D_f f`.
+    pub rule_c: Option<&'a [DMatrix<f64>]>,
     /// D_f.
     pub df: &'a DMatrix<f64>,
     /// The runtime (its law decides FTC / no FTC / open loop).
@@ -493,6 +498,8 @@ struct LoopSystem<'a, P: Plant, M: PremiseMap> {
     signals_at: Option<(f64, f64)>,
     /// Largest magnitude a state component may reach (see [`DIVERGENCE_LIMIT`]).
     limit: f64,
+    /// The true weights the rule-dependent outputs take (`LoopSetup::rule_c`).
+    mu_out: Vec<f64>,
 }
 
 impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
@@ -523,15 +530,47 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
         }
     }
 
-    fn output(&mut self, x: &[f64], probe: f64) {
+    fn output(&mut self, x: &[f64], probe: f64) -> Result<(), SimError> {
         // y = C x + D_f f, column by column (nalgebra stores column-major)
         let p = self.y.len();
         self.y.iter_mut().for_each(|v| *v = 0.0);
-        let columns = (self.setup.c.as_slice().chunks_exact(p).zip(&x[..self.n]))
-            .chain(self.setup.df.as_slice().chunks_exact(p).zip(&self.f));
-        for (col, &v) in columns {
+        let columns = self
+            .setup
+            .df
+            .as_slice()
+            .chunks_exact(p)
+            .zip(&self.f)
+            .map(|(col, &v)| (col, v));
+        for (col, v) in columns {
             for (yi, ci) in self.y.iter_mut().zip(col) {
                 *yi += ci * v;
+            }
+        }
+        match self.setup.rule_c {
+            None => {
+                for (col, &v) in self.setup.c.as_slice().chunks_exact(p).zip(&x[..self.n]) {
+                    for (yi, ci) in self.y.iter_mut().zip(col) {
+                        *yi += ci * v;
+                    }
+                }
+            }
+            Some(maps) => {
+                // y = Σ_i μ_i(x) C_i x + D_f f (§3d), the true weights at the plant's state
+                weights_of(
+                    self.setup.premise,
+                    self.setup.rules,
+                    (&x[..self.n], &self.u_ext),
+                    None,
+                    &mut self.mu_out,
+                )
+                .map_err(|e| SimError::Runtime(format!("the outputs' weights: {e}")))?;
+                for (ci, &w) in maps.iter().zip(&self.mu_out) {
+                    for (col, &v) in ci.as_slice().chunks_exact(p).zip(&x[..self.n]) {
+                        for (yi, c) in self.y.iter_mut().zip(col) {
+                            *yi += w * c * v;
+                        }
+                    }
+                }
             }
         }
         if self.setup.with_faults {
@@ -543,27 +582,29 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
                 }
             }
         }
+        Ok(())
     }
 
     /// Stores the reading of every stuck sensor whose onset has been reached at `t`.
-    fn capture_stuck(&mut self, t: f64, w: &[f64]) {
+    fn capture_stuck(&mut self, t: f64, w: &[f64]) -> Result<(), SimError> {
         if !self.setup.with_faults {
-            return;
+            return Ok(());
         }
         let stuck = &self.setup.scenario.spec.stuck;
         let onsets: Vec<usize> = (0..stuck.len())
             .filter(|&k| self.held[k].is_none() && stuck[k].from <= t + 1e-12)
             .collect();
         if onsets.is_empty() {
-            return;
+            return Ok(());
         }
         // the reading just before the onset (no sensor is stuck yet at probe t − 1)
         self.signals(t, t);
-        self.output(&w[..self.n], t - 1.0);
+        self.output(&w[..self.n], t - 1.0)?;
         for k in onsets {
             let sensor = self.setup.scenario.spec.stuck[k].sensor - 1;
             self.held[k] = Some(self.y[sensor]);
         }
+        Ok(())
     }
 
     /// The fault as the observer must see it, D_f⁺ (y − C x) (additive and stuck-at alike).
@@ -602,7 +643,7 @@ impl<P: Plant, M: PremiseMap> System for LoopSystem<'_, P, M> {
         }
         self.signals(t, probe);
         let (x, z) = w.split_at(self.n);
-        self.output(x, probe);
+        self.output(x, probe)?;
         let (dx, dz) = dw.split_at_mut(self.n);
         self.setup
             .runtime
@@ -792,6 +833,15 @@ pub fn simulate<P: Plant, M: PremiseMap>(
     }
     let df_pinv = tsmodel::linalg::pseudo_inverse(setup.df)
         .ok_or_else(|| SimError::Design("D_f has no pseudo-inverse".into()))?;
+    let setup_rules = setup.rules.rules();
+    if let Some(maps) = setup.rule_c {
+        if maps.len() != setup_rules || maps.iter().any(|c| c.shape() != (p, n)) {
+            return Err(SimError::Design(format!(
+                "rule-dependent outputs: {} maps for {setup_rules} rules, each must be {p}×{n}",
+                maps.len()
+            )));
+        }
+    }
     let mut sys = LoopSystem {
         held: vec![None; scenario.spec.stuck.len()],
         df_pinv,
@@ -805,6 +855,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         u_tot: vec![0.0; m],
         row_len: columns.len(),
         signals_at: None,
+        mu_out: vec![0.0; setup_rules],
         limit: DIVERGENCE_LIMIT * scenario.spec.x0.iter().fold(1.0f64, |m, v| m.max(v.abs())),
     };
     let mut w = vec![0.0; n + ne];
@@ -852,7 +903,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         while switch_idx < scenario.switches.len() && scenario.switches[switch_idx] <= t + 1e-12 {
             switch_idx += 1;
         }
-        sys.capture_stuck(t, &w);
+        sys.capture_stuck(t, &w)?;
         let switch_end = scenario
             .switches
             .get(switch_idx)

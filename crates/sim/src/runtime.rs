@@ -4,7 +4,9 @@
 //! `E ż = Σ_j μ̂_j (M_j z + B̄_j u_tot + N_j y)`, `x̂ = z + H y`, `f̂ = [0 I_s] x̂`,
 //! `u = Σ_k μ̂_k K_k (y − D_f f̂)` (FTC), `Σ_k μ̂_k K_k y` (no FTC) or 0 (open loop), with the
 //! premise `ξ̂ = φ(x̂, u_tot)` evaluated twice: with the known input alone, then with the known
-//! input plus the first `u`.
+//! input plus the first `u`. With rule-dependent outputs (METHOD.md §3d) the observer runs in
+//! its x̂-form, `E ż = Σ_j μ̂_j [Ã_j x̂ + B̄_j u_tot + K_j (y − ŷ)]`,
+//! `ŷ = Σ_l μ̂_l (C̃_l x̂_x + D̃_l u_tot) + D_f f̂`.
 
 use crate::SimError;
 use serde::{Deserialize, Serialize};
@@ -112,6 +114,31 @@ pub struct DesignedLaw<'a> {
     /// the observer and the controller weigh their rules as the plant does. `None`: the
     /// premise is evaluated on x̂ (estimated).
     pub measured_premise: Option<(&'a [usize], &'a nalgebra::DMatrix<f64>)>,
+    /// Rule-dependent outputs (METHOD.md §3d): the observer runs in its x̂-form with these
+    /// matrices and `M_j`, `N_j` are not used. `None`: one common C.
+    pub outputs: Option<DesignedOutputs<'a>>,
+}
+
+/// The §3d observer's matrices per rule (METHOD.md §3d).
+#[derive(Clone, Copy, Debug)]
+pub struct DesignedOutputs<'a> {
+    /// Ã_j = diag(A_j, 0) ((n+s) × (n+s)).
+    pub a_tilde: &'a [nalgebra::DMatrix<f64>],
+    /// K_j ((n+s) × p).
+    pub k: &'a [nalgebra::DMatrix<f64>],
+    /// C̃_l (p × n).
+    pub c: &'a [nalgebra::DMatrix<f64>],
+    /// D̃_l (p × m).
+    pub d: &'a [nalgebra::DMatrix<f64>],
+}
+
+/// One rule of the x̂-form observer: `T Ã_j`, `T K_j`, `C̃_j`, `D̃_j`.
+#[derive(Clone, Debug)]
+struct OutputRule {
+    ta: Dense,
+    tk: Dense,
+    c: Dense,
+    d: Dense,
 }
 
 /// The runtime observer/controller.
@@ -139,6 +166,10 @@ pub struct ObserverController {
     x_premise: Vec<f64>,
     /// The premises z_1 … z_p of a grid rule base (several premises).
     z_premises: Vec<f64>,
+    /// The x̂-form observer's rules with rule-dependent outputs (§3d); empty otherwise.
+    outputs: Vec<OutputRule>,
+    /// y − ŷ (x̂-form only).
+    innovation: Vec<f64>,
 }
 
 impl ObserverController {
@@ -216,6 +247,37 @@ impl ObserverController {
             }
         };
         let t = design.t;
+        let outputs = match design.outputs {
+            None => Vec::new(),
+            Some(o) => {
+                for (what, len) in [
+                    ("output A~", o.a_tilde.len()),
+                    ("output K", o.k.len()),
+                    ("output C~", o.c.len()),
+                    ("output D~", o.d.len()),
+                ] {
+                    if len != r {
+                        return Err(SimError::Design(format!(
+                            "{r} rules but {len} matrices in {what}"
+                        )));
+                    }
+                }
+                let mut rules_out = Vec::with_capacity(r);
+                for j in 0..r {
+                    shape(format!("observer A~_{}", j + 1), &o.a_tilde[j], ne, ne)?;
+                    shape(format!("observer K_{}", j + 1), &o.k[j], ne, p)?;
+                    shape(format!("observer C~_{}", j + 1), &o.c[j], p, n)?;
+                    shape(format!("observer D~_{}", j + 1), &o.d[j], p, m)?;
+                    rules_out.push(OutputRule {
+                        ta: Dense::from(&(t * &o.a_tilde[j])),
+                        tk: Dense::from(&(t * &o.k[j])),
+                        c: Dense::from(&o.c[j]),
+                        d: Dense::from(&o.d[j]),
+                    });
+                }
+                rules_out
+            }
+        };
         Ok(Self {
             rules: CompiledRules::new(rules),
             n,
@@ -240,6 +302,8 @@ impl ObserverController {
             measured,
             x_premise: vec![0.0; n],
             z_premises: vec![0.0; rules.premises()],
+            outputs,
+            innovation: vec![0.0; p],
         })
     }
 
@@ -320,6 +384,24 @@ impl ObserverController {
         }
     }
 
+    /// The x̂-form observer (METHOD.md §3d): `ż = Σ_j μ̂_j [T Ã_j x̂ + T B̄_j u_tot + T K_j (y − ŷ)]`,
+    /// `ŷ = Σ_l μ̂_l (C̃_l x̂_x + D̃_l u_tot) + D_f f̂`, with x̂, μ̂ and u_tot of this evaluation.
+    fn observer_xhat_form(&mut self, y: &[f64], zdot: &mut [f64]) {
+        self.innovation.copy_from_slice(y);
+        self.df
+            .mul_add(-1.0, &self.xhat[self.n..], &mut self.innovation);
+        for (rule, &w) in self.outputs.iter().zip(&self.mu) {
+            rule.c
+                .mul_add(-w, &self.xhat[..self.n], &mut self.innovation);
+            rule.d.mul_add(-w, &self.u_tot, &mut self.innovation);
+        }
+        for ((rule, out), &w) in self.rules_t.iter().zip(&self.outputs).zip(&self.mu) {
+            out.ta.mul_add(w, &self.xhat, zdot);
+            rule.b.mul_add(w, &self.u_tot, zdot);
+            out.tk.mul_add(w, &self.innovation, zdot);
+        }
+    }
+
     /// One evaluation: from observer state `z`, measurement `y` and known input `u_ext`, computes
     /// u, x̂, f̂, μ̂ (read them with the accessors) and writes `ż` into `zdot`. No allocation.
     #[inline]
@@ -377,6 +459,10 @@ impl ObserverController {
         }
         for v in zdot.iter_mut() {
             *v = 0.0;
+        }
+        if !self.outputs.is_empty() {
+            self.observer_xhat_form(y, zdot);
+            return Ok(());
         }
         match self.n + self.s {
             2 => self.observer_rules::<2>(z, y, zdot),

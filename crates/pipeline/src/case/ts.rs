@@ -217,10 +217,10 @@ pub struct TsSection {
     /// `B_i`, one `n × m` matrix per rule (derived with `[ts.sector]`).
     #[serde(rename = "B", default)]
     pub b: Vec<Vec<Vec<f64>>>,
-    /// `C`, `p × n`, common to every rule (a list of `C_i` is refused with the reason: the
-    /// output-feedback law and its certificate of METHOD.md §5–§6 assume one output map).
-    #[serde(rename = "C", deserialize_with = "common_output_map")]
-    pub c: Vec<Vec<f64>>,
+    /// `C`: one `p × n` matrix common to every rule, or one per rule (a sensor whose map
+    /// depends on the premise, METHOD.md §3d, §6b), in the order of `A`.
+    #[serde(rename = "C", deserialize_with = "output_maps")]
+    pub c: OutputMaps,
     /// `B_d`, `n × n_d`.
     #[serde(rename = "Bd")]
     pub bd: Vec<Vec<f64>>,
@@ -273,33 +273,58 @@ pub struct TsSection {
     pub equations: Option<TsEquations>,
 }
 
-/// `C` as one `p × n` matrix. A list of matrices (a rule-dependent `C_i`) is refused with the
-/// reason, not a bare type error: the SOF law `u = Σ_k μ̂_k K_k (y − D_f f̂)` and its certificate
-/// (METHOD.md §5–§6) are derived for one output map.
-fn common_output_map<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<Vec<f64>>, D::Error> {
+/// `C` as written (METHOD.md §3d): one map for every rule, or one per rule.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum OutputMaps {
+    /// `y = C x + D_f f`.
+    Common(Vec<Vec<f64>>),
+    /// `y = Σ_i μ_i C_i x + D_f f`, one `C_i` per rule.
+    PerRule(Vec<Vec<Vec<f64>>>),
+}
+
+/// `C` as one `p × n` matrix or a list of them, told apart by nesting (a NaN is kept, to be
+/// named as not finite where the matrix is checked).
+fn output_maps<'de, D: serde::Deserializer<'de>>(d: D) -> Result<OutputMaps, D::Error> {
     use serde::de::Error as _;
-    let rows: Vec<Nested> = Vec::deserialize(d)?;
-    let mut matrix = Vec::with_capacity(rows.len());
-    for row in rows {
-        let Nested::List(entries) = row else {
-            return Err(D::Error::custom(
-                "expected a p × n matrix, a list of rows, got a number where a row belongs",
-            ));
-        };
-        let mut out = Vec::with_capacity(entries.len());
-        for entry in entries {
-            match entry {
-                Nested::Number(v) => out.push(v),
-                Nested::List(_) => {
-                    return Err(D::Error::custom(
-                        "one matrix per rule (a rule-dependent C_i) is not supported in [ts]: the static output-feedback law u = Σ K_k (y − D_f f̂) and its certificate are derived for one C common to every rule (METHOD.md §5–§6); write C as one p × n matrix",
-                    ))
-                }
-            }
-        }
-        matrix.push(out);
+    fn numbers<E: serde::de::Error>(entries: Vec<Nested>, what: &str) -> Result<Vec<f64>, E> {
+        entries
+            .into_iter()
+            .map(|e| match e {
+                Nested::Number(v) => Ok(v),
+                Nested::List(_) => Err(E::custom(format!(
+                    "{what}: expected a row of numbers, got a list nested deeper"
+                ))),
+            })
+            .collect()
     }
-    Ok(matrix)
+    fn rows<E: serde::de::Error>(rows: Vec<Nested>, what: &str) -> Result<Vec<Vec<f64>>, E> {
+        rows.into_iter()
+            .map(|row| match row {
+                Nested::List(entries) => numbers(entries, what),
+                Nested::Number(_) => Err(E::custom(format!(
+                    "{what}: expected a matrix, a list of rows, got a number where a row belongs"
+                ))),
+            })
+            .collect()
+    }
+    let top: Vec<Nested> = Vec::deserialize(d)?;
+    // a list of matrices: its first entry's first entry is a list
+    let per_rule = matches!(top.first(), Some(Nested::List(first)) if matches!(first.first(), Some(Nested::List(_))));
+    if !per_rule {
+        return rows(top, "expected a p × n matrix or one per rule").map(OutputMaps::Common);
+    }
+    top.into_iter()
+        .enumerate()
+        .map(|(k, m)| match m {
+            Nested::List(r) => rows(r, &format!("C[{}]", k + 1)),
+            Nested::Number(_) => Err(D::Error::custom(format!(
+                "C[{}]: expected a matrix, got a number",
+                k + 1
+            ))),
+        })
+        .collect::<Result<_, _>>()
+        .map(OutputMaps::PerRule)
 }
 
 /// A number or a list of them, nested to any depth (to tell a matrix from a list of
@@ -666,6 +691,59 @@ fn prove_cover(
 }
 
 impl TsSection {
+    /// The per-rule output maps `C_i` (METHOD.md §3d), checked: one per rule of `A`, all of one
+    /// shape, finite; `None` for one common `C`.
+    ///
+    /// # Errors
+    /// [`Error::Input`] naming `[ts] C[k]` and the reason.
+    pub fn rule_output_maps(&self, origin: &str) -> Result<Option<Vec<DMatrix<f64>>>, Error> {
+        let OutputMaps::PerRule(list) = &self.c else {
+            return Ok(None);
+        };
+        let r = self.a.len();
+        if list.len() != r {
+            return Err(err(
+                origin,
+                "C",
+                format!(
+                    "{} matrices for the {r} rules of A (one C_i per rule, or one C for all)",
+                    list.len()
+                ),
+            ));
+        }
+        let maps: Vec<DMatrix<f64>> = (list.iter().enumerate())
+            .map(|(i, m)| matrix(origin, &format!("C[{}]", i + 1), m))
+            .collect::<Result<_, _>>()?;
+        if let Some(k) = maps.iter().position(|m| m.shape() != maps[0].shape()) {
+            return Err(err(
+                origin,
+                &format!("C[{}]", k + 1),
+                format!(
+                    "is {}×{}, C[1] is {}×{}",
+                    maps[k].nrows(),
+                    maps[k].ncols(),
+                    maps[0].nrows(),
+                    maps[0].ncols()
+                ),
+            ));
+        }
+        Ok(Some(maps))
+    }
+
+    /// The model's `C`: the common map, or with per-rule maps their mean, the reference map of
+    /// METHOD.md §3d (it fixes the observer's E; any choice is exact, the mean keeps the
+    /// mismatches C_i − C it leaves small).
+    fn reference_output_map(&self, origin: &str, rules: usize) -> Result<DMatrix<f64>, Error> {
+        match &self.c {
+            OutputMaps::Common(rows) => matrix(origin, "C", rows),
+            OutputMaps::PerRule(_) => {
+                let maps = self.rule_output_maps(origin)?.unwrap_or_default();
+                let sum = maps.iter().skip(1).fold(maps[0].clone(), |acc, m| acc + m);
+                Ok(sum / rules as f64)
+            }
+        }
+    }
+
     /// The T–S model, every shape and number checked against the others, and the memberships
     /// proven to cover the premise domain (on each of 4096 pieces of it the sum of the grades'
     /// lower bounds, exact for quasi-concave grades (`Membership::range_on`), is positive: some
@@ -701,7 +779,7 @@ impl TsSection {
         let b: Vec<DMatrix<f64>> = (self.b.iter().enumerate())
             .map(|(i, m)| matrix(origin, &format!("B[{}]", i + 1), m))
             .collect::<Result<_, _>>()?;
-        let c = matrix(origin, "C", &self.c)?;
+        let c = self.reference_output_map(origin, r)?;
         let bd = matrix(origin, "Bd", &self.bd)?;
         let df = matrix(origin, "Df", &self.df)?;
         let n = self.states.len();

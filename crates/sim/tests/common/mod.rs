@@ -14,6 +14,7 @@ pub fn designed_law<'a>(
         h: &o.h,
         k: &c.k,
         measured_premise: None,
+        outputs: None,
     }
 }
 

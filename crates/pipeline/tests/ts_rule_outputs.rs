@@ -1,0 +1,144 @@
+//! `[ts] C` as one map per rule (issue 18, item 0; METHOD.md §3d, §6b) on a pendulum whose angle
+//! is read by a sine pickup, y1 = sin φ = z φ with the sector premise z = sinc φ: the per-rule
+//! maps must reproduce the pickup exactly on the region (a swapped order must not), the design
+//! must be verified over every pair of true and estimated output maps, the runs on the
+//! nonlinear equations must estimate the rate sensor's fault, and bad maps must be refused by key.
+
+use pipeline::case::Case;
+use pipeline::ts_case;
+use sim::run::Trace;
+use tsmodel::PremiseMap as _;
+
+const CASE: &str = include_str!("sine_pickup.toml");
+
+const TWO_OVER_PI: &str = "0.6366197723675814";
+
+#[test]
+fn the_per_rule_maps_read_the_sine_pickup_exactly_on_the_region() {
+    let case = Case::parse("sine_pickup.toml", CASE).unwrap();
+    let front = ts_case::front_end(&case).unwrap();
+    let maps = front.rule_c.as_ref().expect("per-rule maps");
+    assert_eq!(maps.len(), 2);
+    // the model's C is their mean, the reference map
+    assert!((&front.model.c - (&maps[0] + &maps[1]) / 2.0).amax() < 1e-15);
+    let output = |maps: &[nalgebra::DMatrix<f64>], x: &[f64]| {
+        let z = front.premise.premise(x, &[0.0]);
+        let mu = front.model.rules.weights(z).unwrap();
+        let xv = nalgebra::DVector::from_column_slice(x);
+        (maps.iter().zip(&mu)).fold(nalgebra::DVector::zeros(2), |acc, (c, w)| {
+            acc + c * &xv * *w
+        })
+    };
+    let (mut worst, mut swapped_worst) = (0.0f64, 0.0f64);
+    let swapped = [maps[1].clone(), maps[0].clone()];
+    for i in 0..=40 {
+        for j in 0..=4 {
+            let phi = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / 40.0;
+            let x = [phi, -6.0 + 3.0 * j as f64];
+            let y = output(maps, &x);
+            worst = worst.max((y[0] - phi.sin()).abs()).max((y[1] - x[1]).abs());
+            swapped_worst = swapped_worst.max((output(&swapped, &x)[0] - phi.sin()).abs());
+        }
+    }
+    assert!(worst < 1e-12, "the maps miss sin φ by {worst:.3e}");
+    assert!(
+        swapped_worst > 1e-2,
+        "a swapped order should miss ({swapped_worst:.3e})"
+    );
+}
+
+fn column(trace: &Trace, prefix: &str) -> Vec<f64> {
+    let name = trace
+        .columns
+        .iter()
+        .find(|c| c.starts_with(prefix))
+        .unwrap_or_else(|| panic!("no column {prefix}: {:?}", trace.columns));
+    trace.column(name)
+}
+
+#[test]
+fn the_design_is_verified_over_every_output_pair_and_the_runs_estimate_the_fault() {
+    let case = Case::parse("sine_pickup.toml", CASE).unwrap();
+    let p = ts_case::pipeline(&case, &pipeline::Silent).unwrap();
+    let d = &p.design.design;
+    assert!(d.plant.outputs.is_some() && d.observer.rule_outputs.is_some());
+    for cert in [&d.certificate.ftc, &d.certificate.no_ftc] {
+        assert!(cert.verified, "{:?}", cert.lmi);
+        // 2 plant vertices × 2 observer rules × (2 output vertices × 2 output rules) × 2 gains
+        assert_eq!(cert.vertices, 32);
+        assert_eq!(cert.lmi.status, lmi::Status::Solved);
+    }
+    // the stored design verifies as written (verify rebuilds the loop from design.json)
+    let again = pipeline::design::verify(d).unwrap();
+    assert!(again.verified && (again.eta - d.certificate.ftc.eta).abs() < 1e-6 * again.eta);
+    // FTC with the fault, on the nonlinear equations: between the fault step (2 s) and the
+    // disturbance (5 s) the estimated weights have converged to the true ones and nothing drives
+    // the error, so by (E1') it decays under T M_jl alone: the rate sensor's fault (0.3) is
+    // estimated to 1e-6 (measured 4e-8). An observer that runs on one C instead of the x̂-form
+    // keeps an error of 2e-5 there (the pickup's rule dependence is an unmodelled input to it).
+    let (_, trace) = p
+        .sim
+        .traces
+        .iter()
+        .find(|(n, _)| n == "ftc_faults")
+        .unwrap();
+    let t = column(trace, "t (s)");
+    let f = column(trace, "f1");
+    let fhat = column(trace, "f1 est");
+    let phi = column(trace, "phi (rad)");
+    for k in (0..t.len()).filter(|&k| (3.0..5.0).contains(&t[k])) {
+        assert!(
+            (fhat[k] - f[k]).abs() < 1e-6,
+            "t = {}: f̂ = {}, f = {}",
+            t[k],
+            fhat[k],
+            f[k]
+        );
+    }
+    let last = *phi.last().unwrap();
+    assert!(last.abs() < 0.05, "φ(T) = {last}");
+    assert!(!p.sim.runs["ftc_faults"].leaves_domain);
+}
+
+#[test]
+fn bad_per_rule_maps_are_refused_by_key() {
+    let lists = [
+        (
+            format!("C = [[[{TWO_OVER_PI}, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]]]"),
+            "[ts] C: 3 matrices for the 2 rules of A",
+        ),
+        (
+            format!("C = [[[{TWO_OVER_PI}, 0.0], [0.0, 1.0]], [[1.0, 0.0]]]"),
+            "[ts] C[2]: is 1×2, C[1] is 2×2",
+        ),
+        (
+            format!("C = [[[{TWO_OVER_PI}, 0.0], [0.0, nan]], [[1.0, 0.0], [0.0, 1.0]]]"),
+            "[ts] C[1]",
+        ),
+        (
+            format!("C = [[[{TWO_OVER_PI}, 0.0], [0.0, 1.0]], 1.0]"),
+            "C[2]: expected a matrix, got a number",
+        ),
+    ];
+    let original = CASE.lines().find(|l| l.starts_with("C = [[[")).unwrap();
+    for (line, expected) in lists {
+        let text = CASE.replace(original, &line);
+        let e = Case::parse("bad.toml", &text)
+            .and_then(|case| ts_case::front_end(&case).map(|_| ()))
+            .unwrap_err();
+        assert!(e.to_string().contains(expected), "{line}: {e}");
+        assert!(e.is_bad_input(), "{line}: bad input (exit 2)");
+    }
+    // a measured premise cannot be read from a map that depends on the rule
+    let measured = CASE.replace(
+        r#"premise = { name = "z", expr = "sinc(phi)" }"#,
+        r#"premise = { name = "z", expr = "sinc(phi)", measured = true }"#,
+    );
+    let case = Case::parse("measured.toml", &measured).unwrap();
+    let e = ts_case::run_ts_design(&case).err().expect("refused");
+    assert!(
+        e.to_string().contains("premise.measured") && e.to_string().contains("one matrix per rule"),
+        "{e}"
+    );
+    assert!(e.is_bad_input(), "{e}: exit 2");
+}
