@@ -17,8 +17,10 @@ from the same numbers and with the same margins:
 - both certificates of §6 (FTC and no FTC): one P for every closed-loop vertex (i, j, k),
   [[He(P A) + I, P B], [*, −η² I]] ≺ 0, minimise η².
 
-It prints CVXPY's time per problem (model building + canonicalisation + Clarabel), the optimum
-against tsftc's, and tsftc's times for the same stages from design.json. The optima should agree
+It prints CVXPY's time per problem (model building + canonicalisation + Clarabel) beside
+Clarabel's own solve time and iterations, the optimum against tsftc's, and tsftc's times for the
+same stages from design.json; the ratio of CVXPY's total to Clarabel's own time bounds what cutting
+the modelling overhead alone can gain. The optima should agree
 to the solvers' tolerances (the gains themselves need not: the optimal gains are not unique).
 """
 
@@ -185,23 +187,33 @@ def main():
             (f"certificate {law}", (lambda v=verts: certificate(v, margin)), d["certificate"][key]["eta"])
         )
     total = 0.0
+    solver_total = 0.0
     print(f"case {d['case']}: CVXPY {cp.__version__} + Clarabel, median of {args.repeats}")
     for name, build, ours in problems:
-        times = []
+        times, solver_times = [], []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
             prob, value = build()
             solve(prob)
             times.append(time.perf_counter() - t0)
+            solver_times.append(prob.solver_stats.solve_time or 0.0)
         med = sorted(times)[len(times) // 2]
+        solver_med = sorted(solver_times)[len(solver_times) // 2]
         total += med
-        print(f"  {name:18s} {med * 1e3:8.1f} ms  status {prob.status:10s} optimum {value()}  (tsftc: {ours})")
+        solver_total += solver_med
+        print(f"  {name:18s} {med * 1e3:8.1f} ms  (Clarabel itself {solver_med * 1e3:.1f} ms, "
+              f"{prob.solver_stats.num_iters} iterations)  status {prob.status:10s} optimum {value()}  (tsftc: {ours})")
     t = d["timings"]
     ours = t["observer_s"] * (obs["structure"] == "injection") + t["certificate_s"]
     if any(n == "controller" for n, _, _ in problems):
         ours += t["controller_s"]
-    print(f"  total CVXPY {total * 1e3:.1f} ms; tsftc for the same stages {ours * 1e3:.1f} ms "
-          f"(design.json timings, one run) → {total / max(ours, 1e-12):.1f}×")
+    print(f"  total CVXPY {total * 1e3:.1f} ms, of which Clarabel's own solves {solver_total * 1e3:.1f} ms; "
+          f"tsftc for the same stages {ours * 1e3:.1f} ms (design.json timings, one run) → "
+          f"{total / max(ours, 1e-12):.1f}×")
+    # what the same solver costs, without any modelling layer: a bound on what any tool built on
+    # Clarabel can gain on these problems by cutting overhead alone
+    print(f"  CVXPY total / Clarabel's own time = {total / max(solver_total, 1e-12):.1f}× "
+          "(the most a zero-overhead tool solving the same LMIs with the same iterations can gain)")
 
 
 if __name__ == "__main__":

@@ -142,3 +142,44 @@ fn bad_per_rule_maps_are_refused_by_key() {
     );
     assert!(e.is_bad_input(), "{e}: exit 2");
 }
+
+#[test]
+fn per_rule_maps_for_more_rules_than_the_certificate_can_hold_are_refused() {
+    // six rules of a triangular partition: 6⁵ = 7776 certificate vertices (at most 4096)
+    let r = 6;
+    let peaks: Vec<f64> = (0..r).map(|k| k as f64 / (r - 1) as f64).collect();
+    let sets: Vec<String> = (0..r)
+        .map(|k| {
+            let (a, b, c) = (
+                if k == 0 { -1.0 } else { peaks[k - 1] },
+                peaks[k],
+                if k == r - 1 { 2.0 } else { peaks[k + 1] },
+            );
+            format!("{{ kind = \"triangular\", a = {a}, b = {b}, c = {c} }}")
+        })
+        .collect();
+    let repeat = |m: &str| vec![m; r].join(", ");
+    let text = format!(
+        "name = \"six\"\n[ts]\nstates = [{{ name = \"x\", unit = \"m\" }}, {{ name = \"v\", unit = \"m/s\" }}]\ninputs = [{{ name = \"u\", unit = \"N\" }}]\nA = [{}]\nB = [{}]\nC = [{}]\nBd = [[0.0], [1.0]]\nDf = [[0.0], [1.0]]\nmemberships = [{}]\npremise = {{ name = \"x\", state = 1, domain = [0.0, 1.0] }}\n[scenario]\nduration = 1.0\nstep = 0.001\nx0 = [0.1, 0.0]\nknown_input = [{{ kind = \"constant\", value = 0.0 }}]\ndisturbance = [{{ kind = \"constant\", value = 0.0 }}]\nfaults = [{{ kind = \"constant\", value = 0.0 }}]\n",
+        repeat("[[0.0, 1.0], [-1.0, -1.0]]"),
+        repeat("[[0.0], [1.0]]"),
+        repeat("[[1.0, 0.0], [0.0, 1.0]]"),
+        sets.join(", ")
+    );
+    let e = Case::parse("six.toml", &text)
+        .and_then(|case| ts_case::front_end(&case).map(|_| ()))
+        .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("[ts] C: one map per rule for 6 rules")
+            && e.to_string().contains("7776"),
+        "{e}"
+    );
+    assert!(e.is_bad_input());
+    // with one common C the same case is read
+    let common = text.replace(
+        &format!("C = [{}]", repeat("[[1.0, 0.0], [0.0, 1.0]]")),
+        "C = [[1.0, 0.0], [0.0, 1.0]]",
+    );
+    ts_case::front_end(&Case::parse("six.toml", &common).unwrap()).unwrap();
+}

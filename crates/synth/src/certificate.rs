@@ -318,6 +318,19 @@ fn loop_outputs(data: &LoopData) -> Result<Option<OutputMaps>, SynthError> {
     if let Some(j) = lo.tk.iter().position(|m| m.shape() != (ne, p)) {
         return Err(dim(format!("rule_outputs: T K_{} is not {ne}×{p}", j + 1)));
     }
+    // V² r³ vertices (§6b): refused before any is built when more than a file may hold
+    let nv = pl.vertices.len();
+    let count = [nv, nv, r, r, data.k.len()]
+        .iter()
+        .try_fold(1usize, |acc, &f| acc.checked_mul(f))
+        .unwrap_or(usize::MAX);
+    if count > crate::validate::MAX_LOOP_VERTICES {
+        return Err(dim(format!(
+            "{nv}² plant vertices × {r}² observer rules × {} gains = {count} closed-loop vertices with rule-dependent outputs, at most {} are supported",
+            data.k.len(),
+            crate::validate::MAX_LOOP_VERTICES
+        )));
+    }
     let projected = pl.projected_outputs().ok_or_else(|| {
         invalid("D_f has no left inverse, so the outputs cannot be projected (§3d)".into())
     })?;

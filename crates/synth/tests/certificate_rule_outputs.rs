@@ -381,6 +381,35 @@ fn rule_outputs_without_the_observers_pair_matrices_or_with_feedthrough_are_refu
         .unwrap_err()
         .to_string();
     assert!(e.contains("feedthrough") && e.contains("vertex D_v"), "{e}");
+    // more vertices than a certificate may hold are refused before any is built:
+    // 23² plant vertices × 2² observer rules × 2 gains = 4232 > 4096
+    let many: Vec<PlantVertex> = (0..23).map(|k| pl.vertices[k % 3].clone()).collect();
+    let o = pl.outputs.clone().unwrap();
+    let big = Plant::new(
+        pl.a.clone(),
+        pl.b.clone(),
+        pl.c.clone(),
+        pl.bd.clone(),
+        pl.df.clone(),
+        Some(many),
+    )
+    .unwrap()
+    .with_outputs(RuleOutputs {
+        vertex_c: (0..23).map(|k| o.vertex_c[k % 3].clone()).collect(),
+        vertex_d: vec![DMatrix::zeros(P, 1); 23],
+        ..o
+    })
+    .unwrap();
+    let e = closed_loop_vertices(
+        &LoopData {
+            plant: big,
+            ..data.clone()
+        },
+        Law::Ftc,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("4232 closed-loop vertices"), "{e}");
     let mut short = data.clone();
     short.rule_outputs.as_mut().unwrap().tm_pairs.pop();
     let e = closed_loop_vertices(&short, Law::Ftc)

@@ -711,6 +711,19 @@ impl TsSection {
                 ),
             ));
         }
+        // the certificate over every pair of true and estimated maps has r⁵ vertices here (the
+        // plant's vertices are its rules, METHOD.md §6b)
+        let vertices = r.saturating_pow(5);
+        if vertices > synth::validate::MAX_LOOP_VERTICES {
+            return Err(err(
+                origin,
+                "C",
+                format!(
+                    "one map per rule for {r} rules: its certificate would have {r}⁵ = {vertices} vertices, at most {} are supported (5 rules)",
+                    synth::validate::MAX_LOOP_VERTICES
+                ),
+            ));
+        }
         let maps: Vec<DMatrix<f64>> = (list.iter().enumerate())
             .map(|(i, m)| matrix(origin, &format!("C[{}]", i + 1), m))
             .collect::<Result<_, _>>()?;
