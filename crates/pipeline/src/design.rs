@@ -764,10 +764,23 @@ fn closed_loop(
         t_ibar: &observer.t * &observer.i_bar,
         k: k.to_vec(),
         premise_measured,
-        // with rule-dependent outputs (§3d) the certificate runs on the observer's pair matrices
+        // with rule-dependent outputs (§3d) the certificate runs on the matrices the runtime's
+        // x̂-form runs (Ã_j, K_j, C̃_l, `designed_law`): M_jl = Ã_j − K_j [C̃_l D_f]
         rule_outputs: observer.rule_outputs.as_ref().map(|o| LoopOutputs {
-            tm_pairs: o.m_pairs.iter().map(|m| &observer.t * m).collect(),
+            tm_pairs: (o.a_tilde.iter().zip(&observer.k))
+                .flat_map(|(a, k)| {
+                    o.c_tilde.iter().map(move |c| {
+                        let mut c_bar = DMatrix::zeros(c.nrows(), c.ncols() + plant.df.ncols());
+                        c_bar.view_mut((0, 0), c.shape()).copy_from(c);
+                        c_bar
+                            .view_mut((0, c.ncols()), plant.df.shape())
+                            .copy_from(&plant.df);
+                        &observer.t * (a - k * c_bar)
+                    })
+                })
+                .collect(),
             tk: observer.k.iter().map(|k| &observer.t * k).collect(),
+            c_rule: o.c_tilde.clone(),
         }),
     }
 }
@@ -1138,6 +1151,35 @@ fn check_parts(
         return Err(format!(
             "certificate margin = {margin}: must be finite and ≥ 0"
         ));
+    }
+    // rule-dependent outputs (§3d): the runtime's x̂-form and the certificate read the same
+    // stored Ã_j, K_j, C̃_l; a design for such a plant must carry them, and the other way round
+    match (&p.outputs, &o.rule_outputs) {
+        (None, None) => {}
+        (Some(_), None) => {
+            return Err("the plant has rule-dependent outputs (plant.outputs) but observer.rule_outputs is missing: the observer could only run on one C, which is not what was certified".into())
+        }
+        (None, Some(_)) => {
+            return Err("observer.rule_outputs is given but the plant has one C (no plant.outputs)".into())
+        }
+        (Some(_), Some(ro)) => {
+            count("observer.rule_outputs.a_tilde", ro.a_tilde.len())?;
+            count("observer.rule_outputs.c_tilde", ro.c_tilde.len())?;
+            count("observer.rule_outputs.d_tilde", ro.d_tilde.len())?;
+            count("observer.K", o.k.len())?;
+            for j in 0..r {
+                fits(format!("observer.rule_outputs.a_tilde[{j}]"), &ro.a_tilde[j], ne, ne)?;
+                fits(format!("observer.rule_outputs.c_tilde[{j}]"), &ro.c_tilde[j], q, n)?;
+                fits(format!("observer.rule_outputs.d_tilde[{j}]"), &ro.d_tilde[j], q, m)?;
+                fits(format!("observer.K[{j}]"), &o.k[j], ne, q)?;
+                // the certificate takes no feedthrough (§6b); the runtime would use this one
+                if ro.d_tilde[j].iter().any(|v| *v != 0.0) {
+                    return Err(format!(
+                        "observer.rule_outputs.d_tilde[{j}] is not zero: the certificate of METHOD.md §6b takes rule-dependent outputs without feedthrough"
+                    ));
+                }
+            }
+        }
     }
     Ok(())
 }

@@ -262,10 +262,15 @@ pub fn design_mismatch(
             what.push(name);
         }
     }
-    let stored_rule_c = p.outputs.as_ref().map(|o| o.c.as_slice());
-    let same_rule_c = match (stored_rule_c, rule_c) {
+    // the maps per rule and per plant vertex (a [ts] plant's vertices are its rules)
+    let same_rule_c = match (&p.outputs, rule_c) {
         (None, None) => true,
-        (Some(a), Some(b)) => list_same(a, b),
+        (Some(o), Some(b)) => {
+            list_same(&o.c, b)
+                && o.vertex_c.len() == p.vertices.len()
+                && (p.vertices.iter().zip(&o.vertex_c))
+                    .all(|(v, c)| b.get(v.rule).is_some_and(|m| same(c, m)))
+        }
         _ => false,
     };
     if !same_rule_c {

@@ -183,3 +183,140 @@ fn per_rule_maps_for_more_rules_than_the_certificate_can_hold_are_refused() {
     );
     ts_case::front_end(&Case::parse("six.toml", &common).unwrap()).unwrap();
 }
+
+/// A premise map frozen at one value: the runtime's weights μ̂ stay fixed.
+struct Frozen(f64);
+
+impl tsmodel::PremiseMap for Frozen {
+    fn premise(&self, _x: &[f64], _u: &[f64]) -> f64 {
+        self.0
+    }
+}
+
+/// The certificate's loop against the loop of the RUNTIME that `simulate` and the ECU run
+/// (`DesignFile::runtime_law`, x̂-form) and the plant's sensors y = Σ_v μ_v C_v x + D_f f, at
+/// fixed true weights μ and estimated weights μ̂: the loop's matrix, read column by column from
+/// the runtime's own evaluation, equals the certificate's vertices (`DesignFile::closed_loop`)
+/// weighted by μ_v μ_v' μ̂_j μ̂_l μ̂_k.
+#[test]
+fn the_certified_loop_is_the_loop_of_the_runtime_and_the_sensors() {
+    use nalgebra::{DMatrix, DVector};
+    use sim::runtime::{Law as RtLaw, ObserverController};
+    use synth::certificate::{closed_loop_vertices, Law};
+    let case = Case::parse("sine_pickup.toml", CASE).unwrap();
+    let design = ts_case::run_ts_design(&case).unwrap();
+    let (front, d) = (&design.front, &design.design);
+    let pl = &d.plant;
+    let (n, s) = (pl.n(), pl.s());
+    let outputs = pl.outputs.as_ref().unwrap();
+    let df_pinv = tsmodel::linalg::pseudo_inverse(&pl.df).unwrap();
+    let data = d.closed_loop();
+    for (law, rt_law) in [(Law::Ftc, RtLaw::Ftc), (Law::NoFtc, RtLaw::NoFtc)] {
+        let vertices = closed_loop_vertices(&data, law).unwrap();
+        for (h, z_hat) in [(0.2, 0.7), (0.9, 0.95), (0.5, 0.64)] {
+            let mu = [h, 1.0 - h];
+            let mu_hat = front.model.rules.weights(z_hat).unwrap();
+            let mut rt =
+                ObserverController::new(&d.runtime_law(), &front.model.rules, &pl.df, rt_law)
+                    .unwrap();
+            let cx = &outputs.vertex_c[0] * mu[0] + &outputs.vertex_c[1] * mu[1];
+            let a_true = &pl.vertices[0].a * mu[0] + &pl.vertices[1].a * mu[1];
+            let b_true = &pl.vertices[0].b * mu[0] + &pl.vertices[1].b * mu[1];
+            // [ė; ẋ] at x_a = [e; x] with d = 0 and the fault f (e_f = f' − f̂)
+            let mut derivative = |xa: &DVector<f64>, f: f64| {
+                let x = xa.rows(n + s, n).into_owned();
+                let fv = DVector::from_element(s, f);
+                let y = &cx * &x + &pl.df * &fv;
+                let f_prime = &fv + &df_pinv * (&cx - &pl.c) * &x;
+                let mut xhat = DVector::zeros(n + s);
+                xhat.rows_mut(0, n).copy_from(&(&x - xa.rows(0, n)));
+                xhat.rows_mut(n, s).copy_from(&(&f_prime - xa.rows(n, s)));
+                let z = &xhat - &d.observer.h * &y;
+                let mut zdot = vec![0.0; n + s];
+                rt.evaluate(
+                    &Frozen(z_hat),
+                    z.as_slice(),
+                    y.as_slice(),
+                    &[0.0],
+                    &mut zdot,
+                )
+                .unwrap();
+                let u = DVector::from_column_slice(rt.u());
+                let x_dot = &a_true * &x + &b_true * &u;
+                let xhat_dot = DVector::from_vec(zdot) + &d.observer.h * (&cx * &x_dot);
+                let f_prime_dot = &df_pinv * (&cx - &pl.c) * &x_dot;
+                let mut out = DVector::zeros(2 * n + s);
+                out.rows_mut(0, n)
+                    .copy_from(&(&x_dot - xhat_dot.rows(0, n)));
+                out.rows_mut(n, s)
+                    .copy_from(&(&f_prime_dot - xhat_dot.rows(n, s)));
+                out.rows_mut(n + s, n).copy_from(&x_dot);
+                out
+            };
+            let na = 2 * n + s;
+            let a = DMatrix::from_fn(na, na, |row, col| {
+                derivative(&DVector::from_fn(na, |q, _| f64::from(q == col)), 0.0)[row]
+            });
+            let (mut av, mut bv) = (
+                DMatrix::zeros(na, na),
+                DMatrix::zeros(na, vertices[0].b.ncols()),
+            );
+            for v in &vertices {
+                let o = v.outputs.unwrap();
+                let w = mu[v.i] * mu[o.vertex] * mu_hat[v.j] * mu_hat[o.rule] * mu_hat[v.k];
+                av += &v.a * w;
+                bv += &v.b * w;
+            }
+            let gap = (&a - &av).amax();
+            assert!(
+                gap < 1e-9 * a.amax().max(1.0),
+                "{law:?}, μ = {mu:?}, μ̂ = {mu_hat:?}: A differs by {gap:.3e}"
+            );
+            if law == Law::Ftc {
+                // fault blindness (§3b, §3d): the FTC loop is not driven by the fault at all
+                let b_f = derivative(&DVector::zeros(na), 1.0);
+                assert!(
+                    b_f.amax() < 1e-9,
+                    "FTC: the fault drives the loop by {:.3e}",
+                    b_f.amax()
+                );
+            }
+            if law == Law::NoFtc {
+                // the fault column (the last of B): the loop driven by f alone
+                let b_f = derivative(&DVector::zeros(na), 1.0);
+                let gap = (b_f - bv.column(bv.ncols() - 1)).amax();
+                assert!(
+                    gap < 1e-9,
+                    "no FTC: the fault's column differs by {gap:.3e}"
+                );
+            }
+        }
+    }
+}
+
+/// A design file for such a plant must carry the observer's maps, without feedthrough: a file
+/// without them (the runtime would fall back to one C, which was not certified) or with a
+/// nonzero D̃ is refused on reading, naming the field.
+#[test]
+fn a_design_file_without_the_observers_maps_or_with_feedthrough_is_refused() {
+    let case = Case::parse("sine_pickup.toml", CASE).unwrap();
+    let design = ts_case::run_ts_design(&case).unwrap().design;
+    let text = serde_json::to_string(&design).unwrap();
+    let origin = std::path::Path::new("design.json");
+    pipeline::design::parse_design(origin, &text).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["observer"]["rule_outputs"]["d_tilde"][1][0][0] = serde_json::json!(0.5);
+    let e = pipeline::design::parse_design(origin, &v.to_string()).unwrap_err();
+    assert!(e.to_string().contains("d_tilde[1] is not zero"), "{e}");
+    assert!(e.is_bad_input());
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["observer"]
+        .as_object_mut()
+        .unwrap()
+        .remove("rule_outputs");
+    let e = pipeline::design::parse_design(origin, &v.to_string()).unwrap_err();
+    assert!(
+        e.to_string().contains("observer.rule_outputs is missing"),
+        "{e}"
+    );
+}

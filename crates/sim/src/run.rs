@@ -530,45 +530,46 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
         }
     }
 
-    fn output(&mut self, x: &[f64], probe: f64) -> Result<(), SimError> {
+    fn output(&mut self, x: &[f64], probe: f64) {
         // y = C x + D_f f, column by column (nalgebra stores column-major)
         let p = self.y.len();
         self.y.iter_mut().for_each(|v| *v = 0.0);
-        let columns = self
-            .setup
-            .df
-            .as_slice()
-            .chunks_exact(p)
-            .zip(&self.f)
-            .map(|(col, &v)| (col, v));
-        for (col, v) in columns {
-            for (yi, ci) in self.y.iter_mut().zip(col) {
-                *yi += ci * v;
-            }
-        }
         match self.setup.rule_c {
             None => {
-                for (col, &v) in self.setup.c.as_slice().chunks_exact(p).zip(&x[..self.n]) {
+                let columns = (self.setup.c.as_slice().chunks_exact(p).zip(&x[..self.n]))
+                    .chain(self.setup.df.as_slice().chunks_exact(p).zip(&self.f));
+                for (col, &v) in columns {
                     for (yi, ci) in self.y.iter_mut().zip(col) {
                         *yi += ci * v;
                     }
                 }
             }
             Some(maps) => {
-                // y = Σ_i μ_i(x) C_i x + D_f f (§3d), the true weights at the plant's state
-                weights_of(
+                // y = Σ_i μ_i(x) C_i x + D_f f (§3d), the true weights at the plant's state and
+                // the known input (the certificate holds for any output weights, §6b); where no
+                // rule fires the reading is NaN, as the T–S plant's derivative is, and the run
+                // ends as diverged
+                if weights_of(
                     self.setup.premise,
                     self.setup.rules,
                     (&x[..self.n], &self.u_ext),
                     None,
                     &mut self.mu_out,
                 )
-                .map_err(|e| SimError::Runtime(format!("the outputs' weights: {e}")))?;
+                .is_err()
+                {
+                    self.mu_out.iter_mut().for_each(|w| *w = f64::NAN);
+                }
                 for (ci, &w) in maps.iter().zip(&self.mu_out) {
                     for (col, &v) in ci.as_slice().chunks_exact(p).zip(&x[..self.n]) {
                         for (yi, c) in self.y.iter_mut().zip(col) {
                             *yi += w * c * v;
                         }
+                    }
+                }
+                for (col, &v) in self.setup.df.as_slice().chunks_exact(p).zip(&self.f) {
+                    for (yi, ci) in self.y.iter_mut().zip(col) {
+                        *yi += ci * v;
                     }
                 }
             }
@@ -582,29 +583,27 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
                 }
             }
         }
-        Ok(())
     }
 
     /// Stores the reading of every stuck sensor whose onset has been reached at `t`.
-    fn capture_stuck(&mut self, t: f64, w: &[f64]) -> Result<(), SimError> {
+    fn capture_stuck(&mut self, t: f64, w: &[f64]) {
         if !self.setup.with_faults {
-            return Ok(());
+            return;
         }
         let stuck = &self.setup.scenario.spec.stuck;
         let onsets: Vec<usize> = (0..stuck.len())
             .filter(|&k| self.held[k].is_none() && stuck[k].from <= t + 1e-12)
             .collect();
         if onsets.is_empty() {
-            return Ok(());
+            return;
         }
         // the reading just before the onset (no sensor is stuck yet at probe t − 1)
         self.signals(t, t);
-        self.output(&w[..self.n], t - 1.0)?;
+        self.output(&w[..self.n], t - 1.0);
         for k in onsets {
             let sensor = self.setup.scenario.spec.stuck[k].sensor - 1;
             self.held[k] = Some(self.y[sensor]);
         }
-        Ok(())
     }
 
     /// The fault as the observer must see it, D_f⁺ (y − C x) (additive and stuck-at alike).
@@ -643,7 +642,7 @@ impl<P: Plant, M: PremiseMap> System for LoopSystem<'_, P, M> {
         }
         self.signals(t, probe);
         let (x, z) = w.split_at(self.n);
-        self.output(x, probe)?;
+        self.output(x, probe);
         let (dx, dz) = dw.split_at_mut(self.n);
         self.setup
             .runtime
@@ -903,7 +902,7 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         while switch_idx < scenario.switches.len() && scenario.switches[switch_idx] <= t + 1e-12 {
             switch_idx += 1;
         }
-        sys.capture_stuck(t, &w)?;
+        sys.capture_stuck(t, &w);
         let switch_end = scenario
             .switches
             .get(switch_idx)

@@ -58,15 +58,20 @@ pub struct LoopData {
 }
 
 /// The §3d observer in the closed loop (METHOD.md §6b): its error dynamics are
-/// `ė = Σ_v Σ_j Σ_l μ_v μ̂_j μ̂_l [T M_jl e + T Ī (ΔA_vj x + ΔB_vj u + B_d d) − T K_j (C̃_v − C̃_l) x]`.
+/// `ė = Σ_v Σ_v' Σ_j Σ_l μ_v μ_v' μ̂_j μ̂_l [T M_jl e + T Ī (ΔA_vj x + ΔB_vj u + B_d d) − T K_j (C̃_v' − Ĉ_l) x]`
+/// with Ĉ_l the maps the observer's ŷ uses (C̃_l as designed); exact for any Ĉ_l, provided
+/// `tm_pairs` are built with the same ones.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LoopOutputs {
-    /// T M_jl for every observer pair, j-major (index `j r + l`), M_jl = Ã_j − K_j [C̃_l D_f].
+    /// T M_jl for every observer pair, j-major (index `j r + l`), M_jl = Ã_j − K_j [Ĉ_l D_f].
     #[serde(with = "tsmodel::rows::list")]
     pub tm_pairs: Vec<DMatrix<f64>>,
     /// T K_j per observer rule ((n+s) × p).
     #[serde(with = "tsmodel::rows::list")]
     pub tk: Vec<DMatrix<f64>>,
+    /// Ĉ_l per rule (p × n): the maps of the observer's ŷ = Σ_l μ̂_l Ĉ_l x̂_x + D_f f̂.
+    #[serde(with = "tsmodel::rows::list")]
+    pub c_rule: Vec<DMatrix<f64>>,
 }
 
 /// Indices of a closed-loop vertex's outputs (METHOD.md §6b).
@@ -186,7 +191,9 @@ pub fn closed_loop_vertices(data: &LoopData, law: Law) -> Result<Vec<Vertex>, Sy
                             Law::NoFtc => &o.c_vertex[oi.vertex],
                         },
                         &o.tm_pairs[j * pl.r() + oi.rule],
-                        Some(&o.tk[j] * (&o.c_tilde_vertex[i] - &o.c_tilde_rule[oi.rule])),
+                        // the observer's output mismatch reads the same true maps as the law
+                        // (index v'), so the loop holds whatever weights the outputs take
+                        Some(&o.tk[j] * (&o.c_tilde_vertex[oi.vertex] - &o.c_tilde_rule[oi.rule])),
                     ),
                     _ => (&pl.c, &data.tm[j], None),
                 };
@@ -246,7 +253,7 @@ struct OutputMaps {
     c_vertex: Vec<DMatrix<f64>>,
     /// C̃_v = C + (I − Π)(C_v − C) per plant vertex.
     c_tilde_vertex: Vec<DMatrix<f64>>,
-    /// C̃_l per rule.
+    /// Ĉ_l per rule, the observer's.
     c_tilde_rule: Vec<DMatrix<f64>>,
     /// T K_j per observer rule.
     tk: Vec<DMatrix<f64>>,
@@ -300,13 +307,24 @@ fn loop_outputs(data: &LoopData) -> Result<Option<OutputMaps>, SynthError> {
         step: "closed loop".into(),
         what,
     };
-    if lo.tm_pairs.len() != r * r || lo.tk.len() != r {
+    if lo.tm_pairs.len() != r * r || lo.tk.len() != r || lo.c_rule.len() != r {
         return Err(dim(format!(
-            "rule_outputs: {} pair matrices T M_jl and {} T K_j for {r} rules (expected {} and {r})",
+            "rule_outputs: {} pair matrices T M_jl, {} T K_j and {} maps Ĉ_l for {r} rules (expected {}, {r} and {r})",
             lo.tm_pairs.len(),
             lo.tk.len(),
+            lo.c_rule.len(),
             r * r
         )));
+    }
+    if let Some(j) = lo.c_rule.iter().position(|m| m.shape() != (p, n)) {
+        return Err(dim(format!("rule_outputs: Ĉ_{} is not {p}×{n}", j + 1)));
+    }
+    let finite = |list: &[DMatrix<f64>]| list.iter().all(|m| m.iter().all(|v| v.is_finite()));
+    if !(finite(&lo.tm_pairs) && finite(&lo.tk) && finite(&lo.c_rule)) {
+        return Err(SynthError::NonFinite {
+            step: "closed loop".into(),
+            what: "rule_outputs (T M_jl, T K_j or Ĉ_l)".into(),
+        });
     }
     if let Some(q) = lo.tm_pairs.iter().position(|m| m.shape() != (ne, ne)) {
         return Err(dim(format!(
@@ -337,7 +355,7 @@ fn loop_outputs(data: &LoopData) -> Result<Option<OutputMaps>, SynthError> {
     Ok(Some(OutputMaps {
         c_vertex: plant_outputs.vertex_c.clone(),
         c_tilde_vertex: projected.vertex_c,
-        c_tilde_rule: projected.c,
+        c_tilde_rule: lo.c_rule.clone(),
         tk: lo.tk.clone(),
         tm_pairs: lo.tm_pairs.clone(),
     }))

@@ -124,6 +124,7 @@ impl Observer {
             rule_outputs: Some(LoopOutputs {
                 tm_pairs,
                 tk: self.kj.iter().map(|k| &self.t * k).collect(),
+                c_rule: self.c_tilde.clone(),
             }),
         }
     }
