@@ -312,7 +312,7 @@ fn output_maps<'de, D: serde::Deserializer<'de>>(d: D) -> Result<OutputMaps, D::
     // a list of matrices: its first entry's first entry is a list
     let per_rule = matches!(top.first(), Some(Nested::List(first)) if matches!(first.first(), Some(Nested::List(_))));
     if !per_rule {
-        return rows(top, "expected a p × n matrix or one per rule").map(OutputMaps::Common);
+        return rows(top, "C").map(OutputMaps::Common);
     }
     top.into_iter()
         .enumerate()
