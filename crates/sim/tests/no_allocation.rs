@@ -169,6 +169,59 @@ fn evaluate_does_not_allocate() {
     assert!((mu.iter().sum::<f64>() - 1.0).abs() < 1e-14 && mu.iter().all(|&v| v >= 0.0));
     // a premise map that gives one premise for a grid of two is refused, not misread
     assert!(rt4.evaluate(&Slip, &z, &y, &u_ext, &mut zdot).is_err());
+
+    // the x̂-form observer of per-rule output maps (METHOD.md §3d): no allocation either
+    let c2 = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.8]);
+    let maps = vec![c.clone(), c2];
+    let plant_o = Plant::new(
+        plant.a.clone(),
+        plant.b.clone(),
+        c.clone(),
+        DMatrix::from_row_slice(2, 1, &[0.0, 0.33]),
+        df.clone(),
+        None,
+    )
+    .unwrap()
+    .with_outputs(synth::descriptor::RuleOutputs {
+        vertex_c: maps.clone(),
+        c: maps,
+        d: vec![DMatrix::zeros(2, 1); 2],
+        vertex_d: vec![DMatrix::zeros(2, 1); 2],
+    })
+    .unwrap();
+    let obs_o = design_observer(
+        &plant_o,
+        &ObserverOptions {
+            structure: ObserverStructure::Injection,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let ro = obs_o.rule_outputs.as_ref().unwrap();
+    let law = sim::runtime::DesignedLaw {
+        outputs: Some(sim::runtime::DesignedOutputs {
+            a_tilde: &ro.a_tilde,
+            k: &obs_o.k,
+            c: &ro.c_tilde,
+            d: &ro.d_tilde,
+        }),
+        ..designed_law(&obs_o, &ctl)
+    };
+    let mut rt_o = ObserverController::new(&law, &rules, &df, Law::Ftc).unwrap();
+    rt_o.evaluate(&Slip, &z, &y, &u_ext, &mut zdot).unwrap();
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for k in 0..1000 {
+        let u = [0.02 * (k as f64 * 0.01).sin()];
+        rt_o.evaluate(&Slip, &z, &y, &u, &mut zdot).unwrap();
+    }
+    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    assert_eq!(
+        after - before,
+        0,
+        "evaluate (x̂-form) allocated {} times",
+        after - before
+    );
+    assert!(zdot.iter().all(|v| v.is_finite()) && rt_o.u()[0].is_finite());
 }
 
 fn a1g() -> DMatrix<f64> {
