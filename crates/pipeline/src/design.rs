@@ -767,17 +767,8 @@ fn closed_loop(
         // with rule-dependent outputs (§3d) the certificate runs on the matrices the runtime's
         // x̂-form runs (Ã_j, K_j, C̃_l, `designed_law`): M_jl = Ã_j − K_j [C̃_l D_f]
         rule_outputs: observer.rule_outputs.as_ref().map(|o| LoopOutputs {
-            tm_pairs: (o.a_tilde.iter().zip(&observer.k))
-                .flat_map(|(a, k)| {
-                    o.c_tilde.iter().map(move |c| {
-                        let mut c_bar = DMatrix::zeros(c.nrows(), c.ncols() + plant.df.ncols());
-                        c_bar.view_mut((0, 0), c.shape()).copy_from(c);
-                        c_bar
-                            .view_mut((0, c.ncols()), plant.df.shape())
-                            .copy_from(&plant.df);
-                        &observer.t * (a - k * c_bar)
-                    })
-                })
+            tm_pairs: (o.pair_matrices(&observer.k, &plant.df).iter())
+                .map(|m| &observer.t * m)
                 .collect(),
             tk: observer.k.iter().map(|k| &observer.t * k).collect(),
             c_rule: o.c_tilde.clone(),

@@ -248,7 +248,7 @@ pub fn closed_loop_vertices(data: &LoopData, law: Law) -> Result<Vec<Vertex>, Sy
 }
 
 /// The output maps of a loop with rule-dependent outputs (METHOD.md §3d, §6b).
-struct OutputMaps {
+struct LoopMaps {
     /// C_v per plant vertex, as the sensors read it.
     c_vertex: Vec<DMatrix<f64>>,
     /// C̃_v = C + (I − Π)(C_v − C) per plant vertex.
@@ -263,7 +263,7 @@ struct OutputMaps {
 
 /// Checks the loop's rule-dependent outputs against its plant and returns the maps the vertices
 /// use; `None` with a common C.
-fn loop_outputs(data: &LoopData) -> Result<Option<OutputMaps>, SynthError> {
+fn loop_outputs(data: &LoopData) -> Result<Option<LoopMaps>, SynthError> {
     let pl = &data.plant;
     let invalid = |what: String| SynthError::Invalid {
         step: "closed loop".into(),
@@ -352,7 +352,7 @@ fn loop_outputs(data: &LoopData) -> Result<Option<OutputMaps>, SynthError> {
     let projected = pl.projected_outputs().ok_or_else(|| {
         invalid("D_f has no left inverse, so the outputs cannot be projected (§3d)".into())
     })?;
-    Ok(Some(OutputMaps {
+    Ok(Some(LoopMaps {
         c_vertex: plant_outputs.vertex_c.clone(),
         c_tilde_vertex: projected.vertex_c,
         c_tilde_rule: lo.c_rule.clone(),

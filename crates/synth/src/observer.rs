@@ -155,6 +155,18 @@ pub struct ObserverOutputs {
     pub k_df: Vec<DMatrix<f64>>,
 }
 
+impl ObserverOutputs {
+    /// M_jl = Ã_j − K_j [C̃_l D_f] for every pair, j-major, from the stored Ã_j, C̃_l and the
+    /// gains `k` (what [`ObserverOutputs::m_pairs`] holds at design time): the matrices the
+    /// runtime's x̂-form runs, so a certificate built on them certifies what runs.
+    pub fn pair_matrices(&self, k: &[DMatrix<f64>], df: &DMatrix<f64>) -> Vec<DMatrix<f64>> {
+        let c_bar: Vec<DMatrix<f64>> = self.c_tilde.iter().map(|c| hstack(c, df)).collect();
+        (self.a_tilde.iter().zip(k))
+            .flat_map(|(a, kj)| c_bar.iter().map(move |cl| a - kj * cl))
+            .collect()
+    }
+}
+
 /// A designed observer.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ObserverDesign {
@@ -783,15 +795,16 @@ fn design_injection(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDes
         error_eigenvalues.push(records(&(&t * mj), STEP, &format!("T M_{}", j + 1))?);
     }
     let svd = e_mat.clone().svd(false, false);
-    let rule_outputs = proj.map(|o| ObserverOutputs {
-        a_tilde: desc.a_tilde.clone(),
-        m_pairs: pairs
-            .iter()
-            .map(|&(j, l)| &desc.a_tilde[j] - &k[j] * &c_bar[l])
-            .collect(),
-        c_tilde: o.c,
-        d_tilde: o.d,
-        k_df: k.iter().map(|kj| kj * &plant.df).collect(),
+    let rule_outputs = proj.map(|o| {
+        let mut outputs = ObserverOutputs {
+            a_tilde: desc.a_tilde.clone(),
+            m_pairs: Vec::new(),
+            c_tilde: o.c,
+            d_tilde: o.d,
+            k_df: k.iter().map(|kj| kj * &plant.df).collect(),
+        };
+        outputs.m_pairs = outputs.pair_matrices(&k, &plant.df);
+        outputs
     });
     let b_bar = desc.b_bar;
     Ok(ObserverDesign {

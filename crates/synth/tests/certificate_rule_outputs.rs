@@ -91,6 +91,11 @@ impl Observer {
         }
     }
 
+    /// With random injection gains K_j (the loop's algebra holds for any).
+    fn random(pl: &Plant, rng: &mut StdRng) -> Self {
+        Self::new(pl, (0..R).map(|_| random(rng, N + S, P, 1.0)).collect())
+    }
+
     fn a_tilde(pl: &Plant, j: usize) -> DMatrix<f64> {
         let mut at = DMatrix::zeros(N + S, N + S);
         at.view_mut((0, 0), (N, N)).copy_from(&pl.a[j]);
@@ -242,10 +247,7 @@ fn loop_matrices(
 fn the_vertices_reproduce_the_loop_built_from_its_parts_for_any_weights() {
     let mut rng = StdRng::seed_from_u64(7);
     let pl = plant(&mut rng, 0.4);
-    let ob = Observer::new(
-        &pl,
-        (0..R).map(|_| random(&mut rng, N + S, P, 1.0)).collect(),
-    );
+    let ob = Observer::random(&pl, &mut rng);
     let gains: Vec<DMatrix<f64>> = (0..R).map(|_| random(&mut rng, 1, P, 0.8)).collect();
     let data = ob.loop_data(&pl, gains.clone());
     for law in [Law::Ftc, Law::NoFtc] {
@@ -356,10 +358,7 @@ fn a_verified_certificate_holds_for_the_loop_built_from_its_parts() {
 fn rule_outputs_without_the_observers_pair_matrices_or_with_feedthrough_are_refused() {
     let mut rng = StdRng::seed_from_u64(3);
     let pl = plant(&mut rng, 0.3);
-    let ob = Observer::new(
-        &pl,
-        (0..R).map(|_| random(&mut rng, N + S, P, 1.0)).collect(),
-    );
+    let ob = Observer::random(&pl, &mut rng);
     let data = ob.loop_data(&pl, vec![DMatrix::zeros(1, P); R]);
     let missing = LoopData {
         rule_outputs: None,
