@@ -41,6 +41,15 @@ pub struct BenchReport {
     pub campaign_1000_s: f64,
     /// Campaign runs per second.
     pub campaign_runs_per_s: f64,
+    /// Mean right-hand-side evaluations of a campaign run (its four closed loops together).
+    pub campaign_rhs_per_run: f64,
+    /// The share of the campaign's evaluations spent in its held-noise runs (each 1 ms hold
+    /// of the noise is at least one 4-stage step).
+    pub campaign_noise_rhs_share: f64,
+    /// The runs per second the campaign would reach on `threads` threads if every evaluation
+    /// cost only the floor's (`rhs_floor_80000_s` / 80 000) and the threads scaled perfectly:
+    /// an upper bound of `campaign_runs_per_s` at these evaluation counts.
+    pub campaign_floor_runs_per_s: f64,
     /// Worker threads.
     pub threads: usize,
     /// The design over an operating range (`vehicle-afs`).
@@ -105,8 +114,8 @@ impl BenchReport {
     pub fn line(&self) -> String {
         let r = self;
         format!(
-            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation RK4 1 kHz {:.4} s ({} rhs), DP45 rtol 1e-6 {:.4} s ({} rhs); floor of 80 000 rhs {:.4} s | campaign of {} runs: {:.2} s per 1000 runs ({:.0} runs/s, {} threads) | vehicle-afs ({} plant vertices): observer {:.4} s ({} LMIs), controller {:.4} s ({} solves of {} LMIs), certificates {:.4} s ({} vertices per law), design {:.4} s, budget {:.2} s",
-            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.simulate_20s_dp45_s, r.simulate_20s_dp45_rhs, r.rhs_floor_80000_s, r.campaign_runs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads,
+            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation RK4 1 kHz {:.4} s ({} rhs), DP45 rtol 1e-6 {:.4} s ({} rhs); floor of 80 000 rhs {:.4} s | campaign of {} runs: {:.2} s per 1000 runs ({:.0} runs/s, {} threads; {:.0} rhs per run, {:.0} % in held noise; {:.0} runs/s if every rhs cost the floor's) | vehicle-afs ({} plant vertices): observer {:.4} s ({} LMIs), controller {:.4} s ({} solves of {} LMIs), certificates {:.4} s ({} vertices per law), design {:.4} s, budget {:.2} s",
+            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.simulate_20s_dp45_s, r.simulate_20s_dp45_rhs, r.rhs_floor_80000_s, r.campaign_runs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads, r.campaign_rhs_per_run, 100.0 * r.campaign_noise_rhs_share, r.campaign_floor_runs_per_s,
             r.range_design.plant_vertices, r.range_design.observer_s, r.range_design.observer_lmis, r.range_design.controller_s, r.range_design.controller_solves, r.range_design.controller_lmis, r.range_design.certificate_s, r.range_design.certificate_lmis, r.range_design.design_s, r.range_design.budget_s
         )
     }
@@ -219,10 +228,10 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
         },
         51,
     )?;
-    let campaign_s = if campaign_runs > 0 {
+    let (campaign_s, records) = if campaign_runs > 0 {
         let design = crate::design::run_design(&case)?;
         let t0 = Instant::now();
-        crate::campaign::run_campaign(
+        let shard = crate::campaign::run_campaign(
             &case,
             &design.design,
             &design.fit.vehicle,
@@ -232,10 +241,18 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
             (0, 1),
             &crate::Silent,
         )?;
-        t0.elapsed().as_secs_f64()
+        (t0.elapsed().as_secs_f64(), shard.records)
     } else {
-        f64::NAN
+        (f64::NAN, Vec::new())
     };
+    let rhs_total: usize = records.iter().map(|r| r.rhs_evaluations).sum();
+    let rhs_noise: usize = records
+        .iter()
+        .filter(|r| r.fault == crate::case::campaign::FaultKind::Noise)
+        .map(|r| r.rhs_evaluations)
+        .sum();
+    let campaign_rhs_per_run = rhs_total as f64 / campaign_runs as f64;
+    let threads = rayon::current_num_threads();
     let afs = Case::load(Some("vehicle-afs"))?;
     let mut runs = Vec::new();
     for _ in 0..3 {
@@ -270,7 +287,10 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
         campaign_runs,
         campaign_1000_s: campaign_s * 1000.0 / campaign_runs as f64,
         campaign_runs_per_s: campaign_runs as f64 / campaign_s,
-        threads: rayon::current_num_threads(),
+        campaign_rhs_per_run,
+        campaign_noise_rhs_share: rhs_noise as f64 / rhs_total as f64,
+        campaign_floor_runs_per_s: threads as f64 / (campaign_rhs_per_run * rhs_floor_s / 80_000.0),
+        threads,
     };
     Ok(r)
 }

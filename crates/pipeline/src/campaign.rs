@@ -223,6 +223,11 @@ pub struct RunRecord {
     /// the disturbance within the certified amplitudes. `None` when the design has no budget.
     #[serde(default)]
     pub inside_budget: Option<bool>,
+    /// Right-hand-side evaluations of its four closed loops together (a failed simulation's
+    /// are not counted): the run's cost in the integrator's own unit (0 in files of older
+    /// versions). `tsftc bench` divides the campaign's mean by the floor's cost per evaluation.
+    #[serde(default)]
+    pub rhs_evaluations: usize,
 }
 
 /// Names of the sampled parameters (runs.csv columns).
@@ -596,7 +601,12 @@ pub fn run_one(
         .certified_budget
         .as_ref()
         .map(|b| inside_budget(case, b, &sampled));
+    let rhs_evaluations = traces
+        .iter()
+        .filter_map(|(_, t)| t.as_ref().map(|t| t.stats.rhs_evaluations))
+        .sum();
     let record = RunRecord {
+        rhs_evaluations,
         inside_budget: inside,
         index: i,
         stream_seed: ss,

@@ -39,5 +39,12 @@ fn bench_json_has_every_contract_key() {
     assert!((80_000..80_100).contains(&rhs), "{rhs} rhs");
     assert!(v["simulate_20s_dp45_rhs"].as_u64().unwrap() < rhs / 10);
     assert_eq!(v["campaign_runs"].as_u64(), Some(4));
+    // four closed loops of 20 s each: far more than 4 evaluations per run
+    let per_run = v["campaign_rhs_per_run"].as_f64().unwrap();
+    assert!(per_run > 4.0 * 100.0, "{per_run} evaluations per run");
+    let share = v["campaign_noise_rhs_share"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&share), "noise share {share}");
+    let bound = v["campaign_floor_runs_per_s"].as_f64().unwrap();
+    assert!(bound.is_finite() && bound > 0.0, "floor bound {bound}");
     assert!(v["threads"].as_u64().unwrap() >= 1);
 }
