@@ -13,44 +13,86 @@ use synth::certificate::{
 };
 use synth::descriptor::{Plant, PlantVertex, RuleOutputs};
 
-const N: usize = 3;
-const S: usize = 1;
-const P: usize = 3;
 const R: usize = 2;
+/// Plant vertices (rules 0, 1, 1).
+const V: usize = 3;
+
+/// The loop's dimensions: states, faults, outputs, inputs, disturbances. Every test runs on one
+/// input, fault and disturbance and again on two of each, so a transposed or misplaced block
+/// cannot hide behind a 1 × 1 one.
+#[derive(Clone, Copy, Debug)]
+struct Dims {
+    n: usize,
+    s: usize,
+    p: usize,
+    m: usize,
+    nd: usize,
+}
+
+const DIMS: [Dims; 2] = [
+    Dims {
+        n: 3,
+        s: 1,
+        p: 3,
+        m: 1,
+        nd: 1,
+    },
+    Dims {
+        n: 3,
+        s: 2,
+        p: 4,
+        m: 2,
+        nd: 2,
+    },
+];
+
+impl Dims {
+    fn of(pl: &Plant) -> Self {
+        Dims {
+            n: pl.n(),
+            s: pl.s(),
+            p: pl.c.nrows(),
+            m: pl.b[0].ncols(),
+            nd: pl.nd(),
+        }
+    }
+}
 
 fn random(rng: &mut StdRng, rows: usize, cols: usize, scale: f64) -> DMatrix<f64> {
     DMatrix::from_fn(rows, cols, |_, _| scale * rng.random_range(-1.0..1.0))
 }
 
-/// A three-state, two-rule plant with three uncertainty vertices, each with its own output map.
-fn plant(rng: &mut StdRng, spread: f64) -> Plant {
+/// A two-rule plant of dimensions `dm` with three uncertainty vertices, each with its own
+/// output map; the faults act on the first s sensors (D_f of full column rank).
+fn plant(rng: &mut StdRng, spread: f64, dm: Dims) -> Plant {
+    let Dims { n, s, p, m, nd } = dm;
     let a: Vec<DMatrix<f64>> = (0..R)
-        .map(|_| DMatrix::identity(N, N) * -2.0 + random(rng, N, N, 0.6))
+        .map(|_| DMatrix::identity(n, n) * -2.0 + random(rng, n, n, 0.6))
         .collect();
-    let b: Vec<DMatrix<f64>> = (0..R).map(|_| random(rng, N, 1, 1.0)).collect();
-    let c = DMatrix::identity(P, N) + random(rng, P, N, 0.2);
-    let c_rules: Vec<DMatrix<f64>> = (0..R).map(|_| &c + random(rng, P, N, spread)).collect();
+    let b: Vec<DMatrix<f64>> = (0..R).map(|_| random(rng, n, m, 1.0)).collect();
+    let c = DMatrix::identity(p, n) + random(rng, p, n, 0.2);
+    let c_rules: Vec<DMatrix<f64>> = (0..R).map(|_| &c + random(rng, p, n, spread)).collect();
     let rules = [0, 1, 1];
     let vertices: Vec<PlantVertex> = rules
         .iter()
         .map(|&rule| PlantVertex {
             rule,
-            a: &a[rule] + random(rng, N, N, 0.1),
-            b: &b[rule] + random(rng, N, 1, 0.1),
+            a: &a[rule] + random(rng, n, n, 0.1),
+            b: &b[rule] + random(rng, n, m, 0.1),
         })
         .collect();
     let vertex_c = rules
         .iter()
-        .map(|&rule| &c_rules[rule] + random(rng, P, N, 0.3 * spread))
+        .map(|&rule| &c_rules[rule] + random(rng, p, n, 0.3 * spread))
         .collect();
-    let df = DMatrix::from_column_slice(P, S, &[1.0, 0.3, -0.2]);
-    Plant::new(a, b, c, random(rng, N, 1, 0.5), df, Some(vertices))
+    let df = DMatrix::identity(p, s) + random(rng, p, s, 0.3);
+    Plant::new(a, b, c, random(rng, n, nd, 0.5), df, Some(vertices))
         .unwrap()
         .with_outputs(RuleOutputs {
             c: c_rules,
-            d: vec![DMatrix::zeros(P, 1); R],
+            d: vec![DMatrix::zeros(p, m); R],
             vertex_c,
-            vertex_d: vec![DMatrix::zeros(P, 1); 3],
+            vertex_d: vec![DMatrix::zeros(p, m); V],
         })
         .unwrap()
 }
@@ -67,17 +109,18 @@ struct Observer {
 
 impl Observer {
     fn new(pl: &Plant, kj: Vec<DMatrix<f64>>) -> Self {
+        let Dims { n, s, p, .. } = Dims::of(pl);
         let df_pinv = (pl.df.transpose() * &pl.df).try_inverse().unwrap() * pl.df.transpose();
-        let keep = DMatrix::identity(P, P) - &pl.df * &df_pinv;
+        let keep = DMatrix::identity(p, p) - &pl.df * &df_pinv;
         let o = pl.outputs.as_ref().unwrap();
         let c_tilde = o.c.iter().map(|cl| &pl.c + &keep * (cl - &pl.c)).collect();
-        let mut g = DMatrix::zeros(N + S, P);
-        g.view_mut((N, 0), (S, P)).copy_from(&df_pinv);
-        let mut c_bar = DMatrix::zeros(P, N + S);
-        c_bar.view_mut((0, 0), (P, N)).copy_from(&pl.c);
-        c_bar.view_mut((0, N), (P, S)).copy_from(&pl.df);
+        let mut g = DMatrix::zeros(n + s, p);
+        g.view_mut((n, 0), (s, p)).copy_from(&df_pinv);
+        let mut c_bar = DMatrix::zeros(p, n + s);
+        c_bar.view_mut((0, 0), (p, n)).copy_from(&pl.c);
+        c_bar.view_mut((0, n), (p, s)).copy_from(&pl.df);
         let mut e = &g * &c_bar;
-        for q in 0..N {
+        for q in 0..n {
             e[(q, q)] += 1.0;
         }
         let t = e.clone().try_inverse().unwrap();
@@ -93,20 +136,23 @@ impl Observer {
 
     /// With random injection gains K_j (the loop's algebra holds for any).
     fn random(pl: &Plant, rng: &mut StdRng) -> Self {
-        Self::new(pl, (0..R).map(|_| random(rng, N + S, P, 1.0)).collect())
+        let Dims { n, s, p, .. } = Dims::of(pl);
+        Self::new(pl, (0..R).map(|_| random(rng, n + s, p, 1.0)).collect())
     }
 
     fn a_tilde(pl: &Plant, j: usize) -> DMatrix<f64> {
-        let mut at = DMatrix::zeros(N + S, N + S);
-        at.view_mut((0, 0), (N, N)).copy_from(&pl.a[j]);
+        let Dims { n, s, .. } = Dims::of(pl);
+        let mut at = DMatrix::zeros(n + s, n + s);
+        at.view_mut((0, 0), (n, n)).copy_from(&pl.a[j]);
         at
     }
 
     fn loop_data(&self, pl: &Plant, gains: Vec<DMatrix<f64>>) -> LoopData {
+        let Dims { n, s, p, .. } = Dims::of(pl);
         let c_bar = |c: &DMatrix<f64>| {
-            let mut cb = DMatrix::zeros(P, N + S);
-            cb.view_mut((0, 0), (P, N)).copy_from(c);
-            cb.view_mut((0, N), (P, S)).copy_from(&pl.df);
+            let mut cb = DMatrix::zeros(p, n + s);
+            cb.view_mut((0, 0), (p, n)).copy_from(c);
+            cb.view_mut((0, n), (p, s)).copy_from(&pl.df);
             cb
         };
         let mut tm_pairs = Vec::new();
@@ -116,8 +162,8 @@ impl Observer {
                     .push(&self.t * (Self::a_tilde(pl, j) - &self.kj[j] * c_bar(&self.c_tilde[l])));
             }
         }
-        let mut ibar = DMatrix::zeros(N + S, N);
-        ibar.view_mut((0, 0), (N, N)).fill_with_identity();
+        let mut ibar = DMatrix::zeros(n + s, n);
+        ibar.view_mut((0, 0), (n, n)).fill_with_identity();
         LoopData {
             plant: pl.clone(),
             tm: (0..R)
@@ -147,58 +193,60 @@ fn loop_derivative(
     mu: &[f64],
     mu_hat: &[f64],
     xa: &DVector<f64>,
-    d: f64,
-    f: f64,
-    f_dot: f64,
+    d: &DVector<f64>,
+    f: &DVector<f64>,
+    f_dot: &DVector<f64>,
 ) -> DVector<f64> {
+    let Dims { n, s, m, .. } = Dims::of(pl);
     let o = pl.outputs.as_ref().unwrap();
-    let x = xa.rows(N + S, N).into_owned();
-    let (ex, ef) = (xa.rows(0, N).into_owned(), xa[N]);
-    let sum_v = |m: &dyn Fn(usize) -> DMatrix<f64>| {
-        (0..mu.len()).fold(DMatrix::zeros(m(0).nrows(), m(0).ncols()), |acc, v| {
-            acc + m(v) * mu[v]
+    let x = xa.rows(n + s, n).into_owned();
+    let (ex, ef) = (xa.rows(0, n).into_owned(), xa.rows(n, s).into_owned());
+    let sum_v = |mat: &dyn Fn(usize) -> DMatrix<f64>| {
+        (0..mu.len()).fold(DMatrix::zeros(mat(0).nrows(), mat(0).ncols()), |acc, v| {
+            acc + mat(v) * mu[v]
         })
     };
     let cx = sum_v(&|v| o.vertex_c[v].clone());
-    let fv = DVector::from_element(S, f);
-    let y = &cx * &x + &pl.df * &fv;
+    let y = &cx * &x + &pl.df * f;
     // f' = f + D_f⁺ Σ μ_v (C_v − C) x (§3d); e = [x − x̂_x; f' − f̂] fixes x̂, then z = x̂ − T G y
-    let f_prime = &fv + &ob.df_pinv * (&cx - &pl.c) * &x;
-    let mut xhat = DVector::zeros(N + S);
-    xhat.rows_mut(0, N).copy_from(&(&x - &ex));
-    xhat[N] = f_prime[0] - ef;
-    let fhat = xhat.rows(N, S).into_owned();
+    let f_prime = f + &ob.df_pinv * (&cx - &pl.c) * &x;
+    let mut xhat = DVector::zeros(n + s);
+    xhat.rows_mut(0, n).copy_from(&(&x - &ex));
+    xhat.rows_mut(n, s).copy_from(&(&f_prime - &ef));
+    let fhat = xhat.rows(n, s).into_owned();
     let u_in = match law {
         Law::Ftc => &y - &pl.df * &fhat,
         Law::NoFtc => y.clone(),
     };
-    let u = (0..R).fold(DVector::zeros(1), |acc, k| {
+    let u = (0..R).fold(DVector::zeros(m), |acc, k| {
         acc + &gains[k] * &u_in * mu_hat[k]
     });
     let x_dot = sum_v(&|v| pl.vertices[v].a.clone()) * &x
         + sum_v(&|v| pl.vertices[v].b.clone()) * &u
         + &pl.bd * d;
-    let xhat_x = xhat.rows(0, N).into_owned();
+    let xhat_x = xhat.rows(0, n).into_owned();
     let yhat = (0..R).fold(&pl.df * &fhat, |acc, l| {
         acc + &ob.c_tilde[l] * &xhat_x * mu_hat[l]
     });
-    let mut e_z_dot = DVector::zeros(N + S);
+    let mut e_z_dot = DVector::zeros(n + s);
     for j in 0..R {
-        let mut bbar = DMatrix::zeros(N + S, 1);
-        bbar.view_mut((0, 0), (N, 1)).copy_from(&pl.b[j]);
+        let mut bbar = DMatrix::zeros(n + s, m);
+        bbar.view_mut((0, 0), (n, m)).copy_from(&pl.b[j]);
         e_z_dot +=
             (Observer::a_tilde(pl, j) * &xhat + bbar * &u + &ob.kj[j] * (&y - &yhat)) * mu_hat[j];
     }
     let z_dot = &ob.t * e_z_dot;
-    let y_dot = &cx * &x_dot + &pl.df * DVector::from_element(S, f_dot);
+    let y_dot = &cx * &x_dot + &pl.df * f_dot;
     let xhat_dot = z_dot + &ob.t * &ob.g * y_dot;
-    let f_prime_dot = DVector::from_element(S, f_dot) + &ob.df_pinv * (&cx - &pl.c) * &x_dot;
-    let mut xa_dot = DVector::zeros(N + S + N);
+    let f_prime_dot = f_dot + &ob.df_pinv * (&cx - &pl.c) * &x_dot;
+    let mut xa_dot = DVector::zeros(n + s + n);
     xa_dot
-        .rows_mut(0, N)
-        .copy_from(&(&x_dot - xhat_dot.rows(0, N)));
-    xa_dot[N] = f_prime_dot[0] - xhat_dot[N];
-    xa_dot.rows_mut(N + S, N).copy_from(&x_dot);
+        .rows_mut(0, n)
+        .copy_from(&(&x_dot - xhat_dot.rows(0, n)));
+    xa_dot
+        .rows_mut(n, s)
+        .copy_from(&(&f_prime_dot - xhat_dot.rows(n, s)));
+    xa_dot.rows_mut(n + s, n).copy_from(&x_dot);
     // unused: ob.e (the identity E ė = Ī ẋ − E ż is not assumed here)
     let _ = &ob.e;
     xa_dot
@@ -212,144 +260,164 @@ fn weights(rng: &mut StdRng, k: usize) -> Vec<f64> {
     w.iter().map(|x| x / total).collect()
 }
 
-/// The loop's (A, B) at fixed weights, read off the parts (the fault rate does not enter).
-#[allow(clippy::too_many_arguments)]
+/// The loop's (A, B) at fixed weights, read off the parts column by column; B's columns are
+/// the disturbances, then (no FTC) the faults, as the certificate orders them (the fault rate
+/// does not enter).
 fn loop_matrices(
     pl: &Plant,
     ob: &Observer,
     gains: &[DMatrix<f64>],
     law: Law,
-    mu: &[f64],
-    mu_hat: &[f64],
+    (mu, mu_hat): (&[f64], &[f64]),
 ) -> (DMatrix<f64>, DMatrix<f64>) {
-    let na = N + S + N;
-    let zero = DVector::zeros(na);
-    let at = |xa: &DVector<f64>, d: f64, f: f64| {
-        loop_derivative(pl, ob, gains, law, mu, mu_hat, xa, d, f, 0.0)
+    let Dims { n, s, nd, .. } = Dims::of(pl);
+    let na = n + s + n;
+    let unit = |len: usize, q: Option<usize>| {
+        DVector::from_fn(len, |r, _| if Some(r) == q { 1.0 } else { 0.0 })
+    };
+    let at = |xa: &DVector<f64>, d: &DVector<f64>, f: &DVector<f64>| {
+        loop_derivative(pl, ob, gains, law, mu, mu_hat, xa, d, f, &unit(s, None))
     };
     let a = DMatrix::from_fn(na, na, |row, col| {
-        let mut xa = DVector::zeros(na);
-        xa[col] = 1.0;
-        at(&xa, 0.0, 0.0)[row]
+        at(&unit(na, Some(col)), &unit(nd, None), &unit(s, None))[row]
     });
-    let cols = if law == Law::Ftc { 1 } else { 2 };
+    let cols = if law == Law::Ftc { nd } else { nd + s };
     let b = DMatrix::from_fn(na, cols, |row, col| {
-        if col == 0 {
-            at(&zero, 1.0, 0.0)[row]
+        let (d, f) = if col < nd {
+            (unit(nd, Some(col)), unit(s, None))
         } else {
-            at(&zero, 0.0, 1.0)[row]
-        }
+            (unit(nd, None), unit(s, Some(col - nd)))
+        };
+        at(&unit(na, None), &d, &f)[row]
     });
     (a, b)
 }
 
 #[test]
 fn the_vertices_reproduce_the_loop_built_from_its_parts_for_any_weights() {
-    let mut rng = StdRng::seed_from_u64(7);
-    let pl = plant(&mut rng, 0.4);
-    let ob = Observer::random(&pl, &mut rng);
-    let gains: Vec<DMatrix<f64>> = (0..R).map(|_| random(&mut rng, 1, P, 0.8)).collect();
-    let data = ob.loop_data(&pl, gains.clone());
-    for law in [Law::Ftc, Law::NoFtc] {
-        let vertices = closed_loop_vertices(&data, law).unwrap();
-        assert_eq!(vertices.len(), 3 * R * 3 * R * R, "V × r × V × r × r");
-        for _ in 0..20 {
-            let mu = weights(&mut rng, 3);
-            let mu_hat = weights(&mut rng, R);
-            let (a, b) = loop_matrices(&pl, &ob, &gains, law, &mu, &mu_hat);
-            let (mut av, mut bv) = (a.clone() * 0.0, b.clone() * 0.0);
-            for v in &vertices {
-                let o: OutputIndices = v.outputs.unwrap();
-                let w = mu[v.i] * mu[o.vertex] * mu_hat[v.j] * mu_hat[o.rule] * mu_hat[v.k];
-                av += &v.a * w;
-                bv += &v.b * w;
+    for dm in DIMS {
+        let mut rng = StdRng::seed_from_u64(7);
+        let pl = plant(&mut rng, 0.4, dm);
+        let ob = Observer::random(&pl, &mut rng);
+        let gains: Vec<DMatrix<f64>> = (0..R).map(|_| random(&mut rng, dm.m, dm.p, 0.8)).collect();
+        let data = ob.loop_data(&pl, gains.clone());
+        for law in [Law::Ftc, Law::NoFtc] {
+            let vertices = closed_loop_vertices(&data, law).unwrap();
+            assert_eq!(vertices.len(), V * R * V * R * R, "V × r × V × r × r");
+            for _ in 0..20 {
+                let mu = weights(&mut rng, V);
+                let mu_hat = weights(&mut rng, R);
+                let (a, b) = loop_matrices(&pl, &ob, &gains, law, (&mu, &mu_hat));
+                let (mut av, mut bv) = (a.clone() * 0.0, b.clone() * 0.0);
+                for v in &vertices {
+                    let o: OutputIndices = v.outputs.unwrap();
+                    let w = mu[v.i] * mu[o.vertex] * mu_hat[v.j] * mu_hat[o.rule] * mu_hat[v.k];
+                    av += &v.a * w;
+                    bv += &v.b * w;
+                }
+                let scale = a.amax().max(1.0);
+                assert!(
+                    (&a - &av).amax() < 1e-10 * scale,
+                    "{dm:?} {law:?}: A differs by {:.3e}",
+                    (&a - &av).amax()
+                );
+                assert!(
+                    (&b - &bv).amax() < 1e-10 * scale,
+                    "{dm:?} {law:?}: B differs by {:.3e}",
+                    (&b - &bv).amax()
+                );
+                // the fault's rate enters nowhere (the descriptor form never differentiates f)
+                let xa = DVector::from_fn(dm.n + dm.s + dm.n, |q, _| (q as f64 * 0.7).sin());
+                let d = DVector::from_fn(dm.nd, |q, _| 0.3 - 0.1 * q as f64);
+                let f = DVector::from_fn(dm.s, |q, _| 0.2 + 0.1 * q as f64);
+                let rate = DVector::from_element(dm.s, 5.0);
+                let with_rate =
+                    loop_derivative(&pl, &ob, &gains, law, &mu, &mu_hat, &xa, &d, &f, &rate);
+                let without = loop_derivative(
+                    &pl,
+                    &ob,
+                    &gains,
+                    law,
+                    &mu,
+                    &mu_hat,
+                    &xa,
+                    &d,
+                    &f,
+                    &(rate * 0.0),
+                );
+                assert!((with_rate - without).amax() < 1e-10);
             }
-            let scale = a.amax().max(1.0);
+            // power: the common-C vertices (the certificate before §6b) miss the output mismatch
+            let common = LoopData {
+                plant: Plant::new(
+                    pl.a.clone(),
+                    pl.b.clone(),
+                    pl.c.clone(),
+                    pl.bd.clone(),
+                    pl.df.clone(),
+                    Some(pl.vertices.clone()),
+                )
+                .unwrap(),
+                rule_outputs: None,
+                ..data.clone()
+            };
+            let old = closed_loop_vertices(&common, law).unwrap();
+            let (mu, mu_hat) = (weights(&mut rng, V), weights(&mut rng, R));
+            let (a, _) = loop_matrices(&pl, &ob, &gains, law, (&mu, &mu_hat));
+            let mut av = a.clone() * 0.0;
+            for v in &old {
+                av += &v.a * (mu[v.i] * mu_hat[v.j] * mu_hat[v.k]);
+            }
             assert!(
-                (&a - &av).amax() < 1e-10 * scale,
-                "{law:?}: A differs by {:.3e}",
-                (&a - &av).amax()
+                (&a - &av).amax() > 1e-2,
+                "{dm:?} {law:?}: the common-C loop should differ"
             );
-            assert!(
-                (&b - &bv).amax() < 1e-10 * scale,
-                "{law:?}: B differs by {:.3e}",
-                (&b - &bv).amax()
-            );
-            // the fault's rate enters nowhere (the descriptor form never differentiates f)
-            let xa = DVector::from_fn(N + S + N, |q, _| (q as f64 * 0.7).sin());
-            let with_rate =
-                loop_derivative(&pl, &ob, &gains, law, &mu, &mu_hat, &xa, 0.3, 0.2, 5.0);
-            let without = loop_derivative(&pl, &ob, &gains, law, &mu, &mu_hat, &xa, 0.3, 0.2, 0.0);
-            assert!((with_rate - without).amax() < 1e-10);
         }
-        // power: the common-C vertices (the certificate before §6b) miss the output mismatch
-        let common = LoopData {
-            plant: Plant::new(
-                pl.a.clone(),
-                pl.b.clone(),
-                pl.c.clone(),
-                pl.bd.clone(),
-                pl.df.clone(),
-                Some(pl.vertices.clone()),
-            )
-            .unwrap(),
-            rule_outputs: None,
-            ..data.clone()
-        };
-        let old = closed_loop_vertices(&common, law).unwrap();
-        let (mu, mu_hat) = (weights(&mut rng, 3), weights(&mut rng, R));
-        let (a, _) = loop_matrices(&pl, &ob, &gains, law, &mu, &mu_hat);
-        let mut av = a.clone() * 0.0;
-        for v in &old {
-            av += &v.a * (mu[v.i] * mu_hat[v.j] * mu_hat[v.k]);
-        }
-        assert!(
-            (&a - &av).amax() > 1e-2,
-            "{law:?}: the common-C loop should differ"
-        );
     }
 }
 
 #[test]
 fn a_verified_certificate_holds_for_the_loop_built_from_its_parts() {
-    let mut rng = StdRng::seed_from_u64(11);
-    let pl = plant(&mut rng, 0.3);
-    // a §3d observer designed by the toolkit (perturbation variant, injection structure)
-    let obs = synth::observer::design_observer(
-        &pl,
-        &synth::observer::ObserverOptions {
-            structure: synth::observer::ObserverStructure::Injection,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let ob = Observer::new(&pl, obs.k.clone());
-    let gains: Vec<DMatrix<f64>> = (0..R).map(|_| random(&mut rng, 1, P, 0.3)).collect();
-    let data = ob.loop_data(&pl, gains.clone());
-    for law in [Law::Ftc, Law::NoFtc] {
-        let cert = certify(&data, law, None, 1e-7).unwrap();
-        assert!(cert.verified, "{law:?}: {:?}", cert.lmi);
-        let eta2 = cert.eta * cert.eta;
-        for _ in 0..500 {
-            let mu = weights(&mut rng, 3);
-            let mu_hat = weights(&mut rng, R);
-            let (a, b) = loop_matrices(&pl, &ob, &gains, law, &mu, &mu_hat);
-            let na = a.nrows();
-            let nb = b.ncols();
-            let pa = &cert.p * &a;
-            let mut m = DMatrix::zeros(na + nb, na + nb);
-            m.view_mut((0, 0), (na, na))
-                .copy_from(&(&pa + pa.transpose() + DMatrix::identity(na, na)));
-            let pb = &cert.p * &b;
-            m.view_mut((0, na), (na, nb)).copy_from(&pb);
-            m.view_mut((na, 0), (nb, na)).copy_from(&pb.transpose());
-            m.view_mut((na, na), (nb, nb))
-                .copy_from(&(DMatrix::identity(nb, nb) * -eta2));
-            let worst = SymmetricEigen::new(m).eigenvalues.max();
-            assert!(
-                worst < 0.0,
-                "{law:?}: dissipation fails ({worst:.3e}) at μ = {mu:?}, μ̂ = {mu_hat:?}"
-            );
+    for dm in DIMS {
+        let mut rng = StdRng::seed_from_u64(11);
+        let pl = plant(&mut rng, 0.3, dm);
+        // a §3d observer designed by the toolkit (perturbation variant, injection structure)
+        let obs = synth::observer::design_observer(
+            &pl,
+            &synth::observer::ObserverOptions {
+                structure: synth::observer::ObserverStructure::Injection,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let ob = Observer::new(&pl, obs.k.clone());
+        let gains: Vec<DMatrix<f64>> = (0..R).map(|_| random(&mut rng, dm.m, dm.p, 0.3)).collect();
+        let data = ob.loop_data(&pl, gains.clone());
+        for law in [Law::Ftc, Law::NoFtc] {
+            let cert = certify(&data, law, None, 1e-7).unwrap();
+            assert!(cert.verified, "{dm:?} {law:?}: {:?}", cert.lmi);
+            let eta2 = cert.eta * cert.eta;
+            for _ in 0..500 {
+                let mu = weights(&mut rng, V);
+                let mu_hat = weights(&mut rng, R);
+                let (a, b) = loop_matrices(&pl, &ob, &gains, law, (&mu, &mu_hat));
+                let na = a.nrows();
+                let nb = b.ncols();
+                let pa = &cert.p * &a;
+                let mut m = DMatrix::zeros(na + nb, na + nb);
+                m.view_mut((0, 0), (na, na))
+                    .copy_from(&(&pa + pa.transpose() + DMatrix::identity(na, na)));
+                let pb = &cert.p * &b;
+                m.view_mut((0, na), (na, nb)).copy_from(&pb);
+                m.view_mut((na, 0), (nb, na)).copy_from(&pb.transpose());
+                m.view_mut((na, na), (nb, nb))
+                    .copy_from(&(DMatrix::identity(nb, nb) * -eta2));
+                let worst = SymmetricEigen::new(m).eigenvalues.max();
+                assert!(
+                    worst < 0.0,
+                    "{dm:?} {law:?}: dissipation fails ({worst:.3e}) at μ = {mu:?}, μ̂ = {mu_hat:?}"
+                );
+            }
         }
     }
 }
@@ -357,9 +425,10 @@ fn a_verified_certificate_holds_for_the_loop_built_from_its_parts() {
 #[test]
 fn rule_outputs_without_the_observers_pair_matrices_or_with_feedthrough_are_refused() {
     let mut rng = StdRng::seed_from_u64(3);
-    let pl = plant(&mut rng, 0.3);
+    let dm = DIMS[0];
+    let pl = plant(&mut rng, 0.3, dm);
     let ob = Observer::random(&pl, &mut rng);
-    let data = ob.loop_data(&pl, vec![DMatrix::zeros(1, P); R]);
+    let data = ob.loop_data(&pl, vec![DMatrix::zeros(dm.m, dm.p); R]);
     let missing = LoopData {
         rule_outputs: None,
         ..data.clone()
@@ -383,7 +452,7 @@ fn rule_outputs_without_the_observers_pair_matrices_or_with_feedthrough_are_refu
     assert!(e.contains("feedthrough") && e.contains("vertex D_v"), "{e}");
     // more vertices than a certificate may hold are refused before any is built:
     // 23² plant vertices × 2² observer rules × 2 gains = 4232 > 4096
-    let many: Vec<PlantVertex> = (0..23).map(|k| pl.vertices[k % 3].clone()).collect();
+    let many: Vec<PlantVertex> = (0..23).map(|k| pl.vertices[k % V].clone()).collect();
     let o = pl.outputs.clone().unwrap();
     let big = Plant::new(
         pl.a.clone(),
@@ -395,8 +464,8 @@ fn rule_outputs_without_the_observers_pair_matrices_or_with_feedthrough_are_refu
     )
     .unwrap()
     .with_outputs(RuleOutputs {
-        vertex_c: (0..23).map(|k| o.vertex_c[k % 3].clone()).collect(),
-        vertex_d: vec![DMatrix::zeros(P, 1); 23],
+        vertex_c: (0..23).map(|k| o.vertex_c[k % V].clone()).collect(),
+        vertex_d: vec![DMatrix::zeros(dm.p, dm.m); 23],
         ..o
     })
     .unwrap();
