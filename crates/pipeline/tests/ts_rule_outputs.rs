@@ -119,6 +119,13 @@ fn bad_per_rule_maps_are_refused_by_key() {
             format!("C = [[[{TWO_OVER_PI}, 0.0], [0.0, 1.0]], 1.0]"),
             "C[2]: expected a matrix, got a number",
         ),
+        // an empty first map still makes a list of maps, and the empty one is named
+        ("C = [[], [[1.0, 0.0], [0.0, 1.0]]]".into(), "[ts] C[1]"),
+        // a common map with a row nested too deep names the row
+        (
+            "C = [[1.0, 0.0], [0.0, [1.0]]]".into(),
+            "C row 2: expected a row of numbers",
+        ),
     ];
     let original = CASE.lines().find(|l| l.starts_with("C = [[[")).unwrap();
     for (line, expected) in lists {

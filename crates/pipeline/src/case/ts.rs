@@ -300,17 +300,22 @@ fn output_maps<'de, D: serde::Deserializer<'de>>(d: D) -> Result<OutputMaps, D::
     }
     fn rows<E: serde::de::Error>(rows: Vec<Nested>, what: &str) -> Result<Vec<Vec<f64>>, E> {
         rows.into_iter()
-            .map(|row| match row {
-                Nested::List(entries) => numbers(entries, what),
+            .enumerate()
+            .map(|(i, row)| match row {
+                Nested::List(entries) => numbers(entries, &format!("{what} row {}", i + 1)),
                 Nested::Number(_) => Err(E::custom(format!(
-                    "{what}: expected a matrix, a list of rows, got a number where a row belongs"
+                    "{what}: expected a matrix, a list of rows, got a number where row {} belongs",
+                    i + 1
                 ))),
             })
             .collect()
     }
     let top: Vec<Nested> = Vec::deserialize(d)?;
-    // a list of matrices: its first entry's first entry is a list
-    let per_rule = matches!(top.first(), Some(Nested::List(first)) if matches!(first.first(), Some(Nested::List(_))));
+    // a list of matrices: some entry is a list of lists (so `[[], [[1, 0]]]` is two matrices,
+    // the first one empty, and is refused naming C[1])
+    let matrix =
+        |e: &Nested| matches!(e, Nested::List(r) if matches!(r.first(), Some(Nested::List(_))));
+    let per_rule = top.iter().any(matrix);
     if !per_rule {
         return rows(top, "C").map(OutputMaps::Common);
     }
