@@ -224,8 +224,9 @@ pub struct RunRecord {
     #[serde(default)]
     pub inside_budget: Option<bool>,
     /// Right-hand-side evaluations of its four closed loops together (a failed simulation's
-    /// are not counted): the run's cost in the integrator's own unit (0 in files of older
-    /// versions). `tsftc bench` divides the campaign's mean by the floor's cost per evaluation.
+    /// are not counted, so 0 means a file of an older version or four failed loops): the run's
+    /// cost in the integrator's own unit. `tsftc bench` divides the campaign's mean by the
+    /// floor's cost per evaluation.
     #[serde(default)]
     pub rhs_evaluations: usize,
 }

@@ -120,7 +120,15 @@ fn bad_per_rule_maps_are_refused_by_key() {
             "C[2]: expected a matrix, got a number",
         ),
         // an empty first map still makes a list of maps, and the empty one is named
-        ("C = [[], [[1.0, 0.0], [0.0, 1.0]]]".into(), "[ts] C[1]"),
+        (
+            "C = [[], [[1.0, 0.0], [0.0, 1.0]]]".into(),
+            "[ts] C[1]: empty matrix",
+        ),
+        // a row whose first entry is nested too deep, beside rows of numbers
+        (
+            "C = [[1.0, 0.0], [[1.0], 0.0]]".into(),
+            "C mixes rows and matrices: entry 1 is a row of numbers, entry 2 a matrix",
+        ),
         // a common map with a row nested too deep names the row
         (
             "C = [[1.0, 0.0], [0.0, [1.0]]]".into(),

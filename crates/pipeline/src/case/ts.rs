@@ -315,7 +315,17 @@ fn output_maps<'de, D: serde::Deserializer<'de>>(d: D) -> Result<OutputMaps, D::
     // the first one empty, and is refused naming C[1])
     let matrix =
         |e: &Nested| matches!(e, Nested::List(r) if matches!(r.first(), Some(Nested::List(_))));
+    let row =
+        |e: &Nested| matches!(e, Nested::List(r) if matches!(r.first(), Some(Nested::Number(_))));
     let per_rule = top.iter().any(matrix);
+    if let (true, Some(r)) = (per_rule, top.iter().position(row)) {
+        let m = top.iter().position(matrix).unwrap_or_default();
+        return Err(D::Error::custom(format!(
+            "C mixes rows and matrices: entry {} is a row of numbers, entry {} a matrix (a list of rows); write one p × n matrix, or one matrix per rule",
+            r + 1,
+            m + 1
+        )));
+    }
     if !per_rule {
         return rows(top, "C").map(OutputMaps::Common);
     }
