@@ -536,9 +536,7 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
         self.y.iter_mut().for_each(|v| *v = 0.0);
         match self.setup.rule_c {
             None => {
-                let columns = (self.setup.c.as_slice().chunks_exact(p).zip(&x[..self.n]))
-                    .chain(self.setup.df.as_slice().chunks_exact(p).zip(&self.f));
-                for (col, &v) in columns {
+                for (col, &v) in self.setup.c.as_slice().chunks_exact(p).zip(&x[..self.n]) {
                     for (yi, ci) in self.y.iter_mut().zip(col) {
                         *yi += ci * v;
                     }
@@ -567,11 +565,12 @@ impl<P: Plant, M: PremiseMap> LoopSystem<'_, P, M> {
                         }
                     }
                 }
-                for (col, &v) in self.setup.df.as_slice().chunks_exact(p).zip(&self.f) {
-                    for (yi, ci) in self.y.iter_mut().zip(col) {
-                        *yi += ci * v;
-                    }
-                }
+            }
+        }
+        // + D_f f, after the state's columns (the one-C sum keeps its order)
+        for (col, &v) in self.setup.df.as_slice().chunks_exact(p).zip(&self.f) {
+            for (yi, ci) in self.y.iter_mut().zip(col) {
+                *yi += ci * v;
             }
         }
         if self.setup.with_faults {

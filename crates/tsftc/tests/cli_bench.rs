@@ -3,11 +3,11 @@
 
 use std::process::Command;
 
-#[test]
-fn bench_json_has_every_contract_key() {
+/// `tsftc bench --json --campaign-runs RUNS` in a fresh directory, its stdout parsed.
+fn bench_json(runs: &str) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_tsftc"))
-        .args(["bench", "--json", "--campaign-runs", "4"])
+        .args(["bench", "--json", "--campaign-runs", runs])
         .current_dir(dir.path())
         .output()
         .expect("the binary runs");
@@ -16,7 +16,12 @@ fn bench_json_has_every_contract_key() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+#[test]
+fn bench_json_has_every_contract_key() {
+    let v = bench_json("4");
     for key in [
         "fit_s",
         "observer_build_s",
@@ -53,18 +58,7 @@ fn bench_json_has_every_contract_key() {
 
 #[test]
 fn bench_without_a_campaign_writes_its_campaign_keys_as_null() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_tsftc"))
-        .args(["bench", "--json", "--campaign-runs", "0"])
-        .current_dir(dir.path())
-        .output()
-        .expect("the binary runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    let v = bench_json("0");
     assert_eq!(v["campaign_runs"].as_u64(), Some(0));
     for key in [
         "campaign_1000_s",
