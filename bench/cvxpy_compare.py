@@ -204,9 +204,12 @@ def main():
         print(f"  {name:18s} {med * 1e3:8.1f} ms  (Clarabel itself {solver_med * 1e3:.1f} ms, "
               f"{prob.solver_stats.num_iters} iterations)  status {prob.status:10s} optimum {value()}  (tsftc: {ours})")
     t = d["timings"]
-    ours = t["observer_s"] * (obs["structure"] == "injection") + t["certificate_s"]
-    if any(n == "controller" for n, _, _ in problems):
-        ours += t["controller_s"]
+    # tsftc solves the observer beside the controller and the two certificates side by side
+    # (wall times in design.json); CVXPY's problems run one after another
+    ours = t["certificate_s"] + max(
+        t["observer_s"] * (obs["structure"] == "injection"),
+        t["controller_s"] * any(n == "controller" for n, _, _ in problems),
+    )
     print(f"  total CVXPY {total * 1e3:.1f} ms, of which Clarabel's own solves {solver_total * 1e3:.1f} ms; "
           f"tsftc for the same stages {ours * 1e3:.1f} ms (design.json timings, one run) → "
           f"{total / max(ours, 1e-12):.1f}×")

@@ -7,7 +7,7 @@ use serde::Serialize;
 use sim::run::{simulate, trace_columns, Integrator, LoopSetup};
 use sim::runtime::{Law, ObserverController};
 use std::time::Instant;
-use synth::certificate::{certify, Law as CertLaw, LoopData};
+use synth::certificate::LoopData;
 use synth::controller::design_controller_robust;
 use synth::descriptor::Plant;
 use synth::observer::design_observer;
@@ -23,7 +23,8 @@ pub struct BenchReport {
     pub observer_solve_s: f64,
     /// Controller synthesis (s).
     pub controller_s: f64,
-    /// Both certificates (s).
+    /// Both certificates (s), FTC and no FTC side by side as `tsftc design` solves them
+    /// (`design::certify_both`; until stop 28 this timed the FTC certificate alone).
     pub certificate_s: f64,
     /// 20 s closed loop by RK4 at 1 kHz (s).
     pub simulate_20s_s: f64,
@@ -165,9 +166,12 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
             premise_measured: false,
             rule_outputs: None,
         };
+        // both laws, side by side, as `tsftc design` solves them
         let t0 = Instant::now();
-        certify(&data, CertLaw::Ftc, None, case.certificate.margin)?;
+        let (ftc, no_ftc) = crate::design::certify_both(&data, case.certificate.margin);
         ce.push(t0.elapsed().as_secs_f64());
+        ftc?;
+        no_ftc?;
         last = Some((obs, ctl));
     }
     let (obs, ctl) = last.expect("five designs ran");

@@ -98,11 +98,12 @@ impl CertifiedBudget {
 pub struct Timings {
     /// Tyre fit.
     pub fit_s: f64,
-    /// Observer LMI (build + solve).
+    /// Observer LMI (build + solve), on its own thread: it runs beside the controller, so the
+    /// stage's wall time is the larger of the two, not their sum.
     pub observer_s: f64,
-    /// Controller LMI(s).
+    /// Controller LMI(s), beside the observer.
     pub controller_s: f64,
-    /// Both certificates.
+    /// Both certificates, solved side by side ([`certify_both`]): the wall time of the pair.
     pub certificate_s: f64,
     /// The certified budget.
     #[serde(default)]
@@ -286,7 +287,7 @@ pub fn design_back_end<C, B>(
     measured_premise: Option<MeasuredPremise>,
 ) -> Result<DesignFile, Error>
 where
-    C: FnOnce(&Plant) -> Result<(ControllerDesign, Option<PerformanceSummary>), Error>,
+    C: FnOnce(&Plant) -> Result<(ControllerDesign, Option<PerformanceSummary>), Error> + Send,
     B: FnOnce(
         &LoopData,
         &ObserverDesign,
@@ -294,24 +295,28 @@ where
     ) -> Result<Option<CertifiedBudget>, Error>,
 {
     let structure = analyse(&plant);
-    let t0 = Instant::now();
     // a measured premise (checked when the case was read) restricts the observer's LMIs to
     // the matched pairs, as it does the certificate's (METHOD.md §6a)
     let options = synth::observer::ObserverOptions {
         premise_measured: measured_premise.is_some(),
         ..case.observer.clone()
     };
-    let observer = design_observer(&plant, &options)?;
-    timings.observer_s = t0.elapsed().as_secs_f64();
-    let t0 = Instant::now();
-    let (controller, performance) = controller(&plant)?;
-    timings.controller_s = t0.elapsed().as_secs_f64();
+    // The observer (§3) and the controller (§5) each see only the plant, so they are solved
+    // side by side; each is deterministic, so the answers are those of two calls in a row, and
+    // the observer's error, when both fail, is the one reported, as before.
+    let ((observer, observer_s), (controller, controller_s)) = rayon::join(
+        || timed(|| design_observer(&plant, &options)),
+        || timed(|| controller(&plant)),
+    );
+    let observer = observer?;
+    let (controller, performance) = controller?;
+    timings.observer_s = observer_s;
+    timings.controller_s = controller_s;
     let loop_data = closed_loop(&plant, &observer, &controller.k, measured_premise.is_some());
-    let t0 = Instant::now();
     let margin = case.certificate.margin;
-    let ftc = certify(&loop_data, Law::Ftc, None, margin)?;
-    let no_ftc = certify(&loop_data, Law::NoFtc, None, margin)?;
-    timings.certificate_s = t0.elapsed().as_secs_f64();
+    let ((ftc, no_ftc), certificate_s) = timed(|| certify_both(&loop_data, margin));
+    let (ftc, no_ftc) = (ftc?, no_ftc?);
+    timings.certificate_s = certificate_s;
     let t0 = Instant::now();
     let certified_budget = budget(&loop_data, &observer, &controller)?;
     timings.budget_s = t0.elapsed().as_secs_f64();
@@ -344,6 +349,31 @@ where
 }
 
 /// The steady-state yaw rate per rad of steer of a linear vertex, `[0 1] (−A⁻¹ B)`.
+/// Both certificates of METHOD.md §6, the FTC law's and the no-FTC law's, of one loop with
+/// `C_z = I`. They share only the loop's data, so they are solved side by side (two threads
+/// when there are two cores); each solve is deterministic, so the answers are exactly those of
+/// two calls in a row and only the wall time changes. `tsftc design` and `tsftc bench` both
+/// time this call.
+pub fn certify_both(
+    loop_data: &LoopData,
+    margin: f64,
+) -> (
+    Result<Certificate, synth::SynthError>,
+    Result<Certificate, synth::SynthError>,
+) {
+    rayon::join(
+        || certify(loop_data, Law::Ftc, None, margin),
+        || certify(loop_data, Law::NoFtc, None, margin),
+    )
+}
+
+/// `f()` and its wall time in seconds.
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t0 = Instant::now();
+    let out = f();
+    (out, t0.elapsed().as_secs_f64())
+}
+
 fn steady_yaw_gain(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<f64, Error> {
     let x = a
         .clone()
