@@ -15,7 +15,10 @@
 //! "verified" only if all are negative and P ≻ 0 by eigenvalues.
 
 use crate::descriptor::Plant;
-use crate::scaling::{solve_dissipation_at, solve_dissipation_bounded, Congruence, Dissipation};
+use crate::scaling::{
+    solve_dissipation_at, solve_dissipation_bounded, solve_dissipation_to_gap, Congruence,
+    Dissipation,
+};
 use crate::{LmiReport, SynthError};
 use nalgebra::{DMatrix, SymmetricEigen};
 use serde::{Deserialize, Serialize};
@@ -401,6 +404,15 @@ pub struct Certificate {
 /// needs a larger P is found by the unbounded solve that follows.
 pub const CERTIFICATE_P_BOUND: f64 = 1e4;
 
+/// The duality gap at which the certificate's first solve stops
+/// (`crate::scaling::solve_dissipation_to_gap`): on γ̃² = (η/η_lb)², which is at least 1 at
+/// any certificate since the vertex H∞ norm η_lb is a lower bound of η, so the kept η² is within
+/// 10⁻⁶ relative of the dual bound of the bounded problem — a thousand times closer than the
+/// smallest back-off (10⁻³, `lmi::BACK_OFFS`) that repaired the full-accuracy solve's boundary
+/// point before. The point is still kept only if it ends `Solved` and passes the strict f64
+/// re-check; the feasibility tolerance and the margins are unchanged.
+pub const CERTIFICATE_GAP: f64 = 1e-6;
+
 fn vertex_matrix(p: &DMatrix<f64>, v: &Vertex, czz: &DMatrix<f64>, eta2: f64) -> DMatrix<f64> {
     let na = v.a.nrows();
     let nb = v.b.ncols();
@@ -506,17 +518,37 @@ pub fn certify(
         spent_iterations += d.solution.total_iterations();
         spent_seconds += d.solution.total_solve_seconds();
     };
-    let bounded = solve_dissipation_bounded(
+    // First one solve stopped on the central path at the gap CERTIFICATE_GAP: inside the
+    // feasible set, so it ends `Solved` and passes the strict re-check where the solve driven to
+    // the default gap stalls on the boundary of a degenerate optimum. Only when it does not is
+    // the bounded problem solved to the default gap (and, below, backed off).
+    let near = solve_dissipation_to_gap(
         sc.clone(),
         &av,
         &bv,
         &czz,
         margin,
-        None,
         Some(CERTIFICATE_P_BOUND),
+        CERTIFICATE_GAP,
         names,
     )
     .map_err(e)?;
+    let bounded = if near.solution.status == lmi::Status::Solved && passes(&near) {
+        near
+    } else {
+        spend(&near);
+        solve_dissipation_bounded(
+            sc.clone(),
+            &av,
+            &bv,
+            &czz,
+            margin,
+            None,
+            Some(CERTIFICATE_P_BOUND),
+            names,
+        )
+        .map_err(e)?
+    };
     let mut d = if passes(&bounded) {
         bounded
     } else {

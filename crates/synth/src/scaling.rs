@@ -229,59 +229,123 @@ pub fn solve_dissipation_bounded(
     p_bound: Option<f64>,
     name: impl Fn(usize) -> String,
 ) -> Result<Dissipation, lmi::LmiError> {
-    use lmi::{Expr, Problem};
-    let n = czz.nrows();
-    let nb = b.first().map_or(0, |b| b.ncols());
-    let mut prob = Problem::new();
-    let p = prob.symmetric("P̃", n);
-    let g = prob.scalar("γ̃²");
-    let pe = p.expr();
-    let czz_s = Expr::constant(&sc.czz(czz));
-    let minus_g = g.expr().kron_left(&DMatrix::identity(nb, nb)).neg();
-    // P ⪰ ε I  ⇔  P̃ ⪰ ε TᵀT, imposed a little stricter: P̃ − ε TᵀT ⪰ ε σ_min(T)² I.
-    let p_floor = Expr::constant(&(sc.p_weight() * margin));
-    prob.positive_definite("P ≻ 0", pe.sub(&p_floor)?, margin * sc.sigma_min_t2())?;
-    if let Some(bound) = p_bound {
-        let cap = Expr::constant(&(DMatrix::identity(n, n) * bound));
-        prob.negative_semidefinite("P̃ ⪯ p̄ I", pe.sub(&cap)?)?;
-    }
-    // M ⪯ −ε I  ⇔  M̃ ⪯ −ε DᵀD, imposed as M̃ + ε DᵀD ⪯ −ε σ_min(D)² I.
-    let m_floor = Expr::constant(&(sc.lmi_weight(nb) * margin));
-    let mut distinct = 0;
-    for (v, (av, bv)) in a.iter().zip(b).enumerate() {
-        // A vertex equal to an earlier one to rounding (e.g. gains K_k equal but for the last
-        // bits) is the same LMI: imposing it twice adds nothing but makes the dual degenerate
-        // (its multiplier can be split arbitrarily), which stalls the interior-point method.
-        // Soundness does not rest on this: the caller re-checks EVERY vertex in f64.
-        if (0..v).any(|w| same_to_rounding(a[w], av) && same_to_rounding(b[w], bv)) {
-            continue;
+    let posed = DissipationProblem::pose(&sc, a, b, czz, margin, fixed_gamma2, p_bound, name)?;
+    let solution = crate::solve_recentred(&posed.prob)?;
+    Ok(posed.answer(solution, sc))
+}
+
+/// The problem of [`solve_dissipation_bounded`] (γ² minimised, P̃ ⪯ p̄ I when `p_bound` is
+/// `Some(p̄)`) in ONE solve, stopped at the duality gap `gap` (absolute and relative, on the
+/// scaled γ̃² = (γ/γ_ref)²) instead of the solver's default: the interior-point iterate there is
+/// a point of the central path, strictly inside the feasible set (its slacks are of the order of
+/// the gap, not zero), with γ̃² at most `gap` above the dual bound of the same problem. At the
+/// degenerate optimum of most certificates the iterate driven to the default gap sits on the
+/// boundary and fails the strict re-check, which the back-off of `lmi::Problem::solve_backed_off`
+/// then repairs by re-solving the level set `c ≤ c*(1 + δ)`, δ ≥ 10⁻³, from scratch; stopping on
+/// the central path costs no second solve and leaves γ² far closer to the optimum. The feasibility
+/// tolerance and the margins are the problem's own (`lmi::Settings::default`). The caller decides
+/// from the status and its own re-check whether to keep the answer.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_dissipation_to_gap(
+    sc: Congruence,
+    a: &[&DMatrix<f64>],
+    b: &[&DMatrix<f64>],
+    czz: &DMatrix<f64>,
+    margin: f64,
+    p_bound: Option<f64>,
+    gap: f64,
+    name: impl Fn(usize) -> String,
+) -> Result<Dissipation, lmi::LmiError> {
+    let mut posed = DissipationProblem::pose(&sc, a, b, czz, margin, None, p_bound, name)?;
+    posed.prob.settings.tol_gap_abs = gap;
+    posed.prob.settings.tol_gap_rel = gap;
+    let solution = posed.prob.solve()?;
+    Ok(posed.answer(solution, sc))
+}
+
+/// The dissipation problem of [`solve_dissipation_bounded`], posed and not yet solved.
+struct DissipationProblem {
+    prob: lmi::Problem,
+    p: lmi::Var,
+    g: lmi::Var,
+    distinct: usize,
+}
+
+impl DissipationProblem {
+    #[allow(clippy::too_many_arguments)]
+    fn pose(
+        sc: &Congruence,
+        a: &[&DMatrix<f64>],
+        b: &[&DMatrix<f64>],
+        czz: &DMatrix<f64>,
+        margin: f64,
+        fixed_gamma2: Option<f64>,
+        p_bound: Option<f64>,
+        name: impl Fn(usize) -> String,
+    ) -> Result<Self, lmi::LmiError> {
+        use lmi::{Expr, Problem};
+        let n = czz.nrows();
+        let nb = b.first().map_or(0, |b| b.ncols());
+        let mut prob = Problem::new();
+        let p = prob.symmetric("P̃", n);
+        let g = prob.scalar("γ̃²");
+        let pe = p.expr();
+        let czz_s = Expr::constant(&sc.czz(czz));
+        let minus_g = g.expr().kron_left(&DMatrix::identity(nb, nb)).neg();
+        // P ⪰ ε I  ⇔  P̃ ⪰ ε TᵀT, imposed a little stricter: P̃ − ε TᵀT ⪰ ε σ_min(T)² I.
+        let p_floor = Expr::constant(&(sc.p_weight() * margin));
+        prob.positive_definite("P ≻ 0", pe.sub(&p_floor)?, margin * sc.sigma_min_t2())?;
+        if let Some(bound) = p_bound {
+            let cap = Expr::constant(&(DMatrix::identity(n, n) * bound));
+            prob.negative_semidefinite("P̃ ⪯ p̄ I", pe.sub(&cap)?)?;
         }
-        distinct += 1;
-        let top = pe.rmul(&sc.a(av))?.he()?.add(&czz_s)?;
-        let pb = pe.rmul(&sc.b(bv))?;
-        let m = Expr::sym_block(&[vec![Some(&top)], vec![Some(&pb.t()), Some(&minus_g)]])?
-            .add(&m_floor)?;
-        prob.negative_definite(&name(v), m, margin * sc.sigma_min_d2())?;
+        // M ⪯ −ε I  ⇔  M̃ ⪯ −ε DᵀD, imposed as M̃ + ε DᵀD ⪯ −ε σ_min(D)² I.
+        let m_floor = Expr::constant(&(sc.lmi_weight(nb) * margin));
+        let mut distinct = 0;
+        for (v, (av, bv)) in a.iter().zip(b).enumerate() {
+            // A vertex equal to an earlier one to rounding (e.g. gains K_k equal but for the last
+            // bits) is the same LMI: imposing it twice adds nothing but makes the dual degenerate
+            // (its multiplier can be split arbitrarily), which stalls the interior-point method.
+            // Soundness does not rest on this: the caller re-checks EVERY vertex in f64.
+            if (0..v).any(|w| same_to_rounding(a[w], av) && same_to_rounding(b[w], bv)) {
+                continue;
+            }
+            distinct += 1;
+            let top = pe.rmul(&sc.a(av))?.he()?.add(&czz_s)?;
+            let pb = pe.rmul(&sc.b(bv))?;
+            let m = Expr::sym_block(&[vec![Some(&top)], vec![Some(&pb.t()), Some(&minus_g)]])?
+                .add(&m_floor)?;
+            prob.negative_definite(&name(v), m, margin * sc.sigma_min_d2())?;
+        }
+        match fixed_gamma2 {
+            None => prob.minimize(g.expr())?,
+            Some(g2) => {
+                // γ̃² = β² γ² (see `Congruence::gamma2`)
+                let scaled = g2 * sc.beta * sc.beta;
+                prob.equal("γ² fixed", &g.expr(), &Expr::scalar(scaled))?;
+                prob.minimize(Expr::scalar(0.0))?;
+            }
+        }
+        Ok(Self {
+            prob,
+            p,
+            g,
+            distinct,
+        })
     }
-    match fixed_gamma2 {
-        None => prob.minimize(g.expr())?,
-        Some(g2) => {
-            // γ̃² = β² γ² (see `Congruence::gamma2`)
-            let scaled = g2 * sc.beta * sc.beta;
-            prob.equal("γ² fixed", &g.expr(), &Expr::scalar(scaled))?;
-            prob.minimize(Expr::scalar(0.0))?;
+
+    /// The solved problem mapped back to original coordinates.
+    fn answer(&self, solution: lmi::Solution, sc: Congruence) -> Dissipation {
+        let p = sc.p(&solution.value(&self.p));
+        let gamma2 = sc.gamma2(solution.scalar(&self.g));
+        Dissipation {
+            solution,
+            p,
+            gamma2,
+            scaling: sc,
+            distinct: self.distinct,
         }
     }
-    let solution = crate::solve_recentred(&prob)?;
-    let p_orig = sc.p(&solution.value(&p));
-    let gamma2 = sc.gamma2(solution.scalar(&g));
-    Ok(Dissipation {
-        solution,
-        p: p_orig,
-        gamma2,
-        scaling: sc,
-        distinct,
-    })
 }
 
 /// Equal to rounding: `max |x − y| ≤ 1e-12 · max(1, max |x|)`.
