@@ -205,14 +205,24 @@ def main():
               f"{prob.solver_stats.num_iters} iterations)  status {prob.status:10s} optimum {value()}  (tsftc: {ours})")
     t = d["timings"]
     # tsftc solves the observer beside the controller and the two certificates side by side
-    # (wall times in design.json); CVXPY's problems run one after another
-    ours = t["certificate_s"] + max(
-        t["observer_s"] * (obs["structure"] == "injection"),
-        t["controller_s"] * any(n == "controller" for n, _, _ in problems),
+    # (wall times in design.json); CVXPY's problems run one after another. Both are printed:
+    # the wall time, and the same solves one after another (each LMI report's build + solve
+    # seconds, which leave out the certificate's H∞ bound and re-check)
+    with_observer = obs["structure"] == "injection"
+    with_controller = any(n == "controller" for n, _, _ in problems)
+    wall = t["certificate_s"] + max(
+        t["observer_s"] * with_observer, t["controller_s"] * with_controller
     )
+
+    def cost(lmi):
+        return lmi["build_seconds"] + lmi["solve_seconds"]
+
+    serial = sum(cost(d["certificate"][k]["lmi"]) for k in ("ftc", "no_ftc"))
+    serial += cost(obs["lmi"]) * with_observer + cost(d["controller"]["lmi"]) * with_controller
     print(f"  total CVXPY {total * 1e3:.1f} ms, of which Clarabel's own solves {solver_total * 1e3:.1f} ms; "
-          f"tsftc for the same stages {ours * 1e3:.1f} ms (design.json timings, one run) → "
-          f"{total / max(ours, 1e-12):.1f}×")
+          f"tsftc for the same stages {wall * 1e3:.1f} ms wall (design.json timings, one run) → "
+          f"{total / max(wall, 1e-12):.1f}×; the same solves one after another "
+          f"{serial * 1e3:.1f} ms → {total / max(serial, 1e-12):.1f}×")
     # what the same solver costs, without any modelling layer: a bound on what any tool built on
     # Clarabel can gain on these problems by cutting overhead alone
     print(f"  CVXPY total / Clarabel's own time = {total / max(solver_total, 1e-12):.1f}× "

@@ -75,11 +75,12 @@ pub struct RangeBench {
     pub observer_s: f64,
     /// Controller synthesis (s).
     pub controller_s: f64,
-    /// Both certificates (s).
+    /// Both certificates, side by side (s).
     pub certificate_s: f64,
     /// Certified budget (s).
     pub budget_s: f64,
-    /// Observer + controller + certificates (s): the design without fit and budget.
+    /// Observer beside controller, then both certificates (s): the design's wall time without
+    /// fit and budget, max(observer, controller) + certificates.
     pub design_s: f64,
 }
 
@@ -274,7 +275,10 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
         controller_s: med(&|d| d.timings.controller_s),
         certificate_s: med(&|d| d.timings.certificate_s),
         budget_s: med(&|d| d.timings.budget_s),
-        design_s: med(&|d| d.timings.observer_s + d.timings.controller_s + d.timings.certificate_s),
+        // the observer runs beside the controller (`design::design_back_end`)
+        design_s: med(&|d| {
+            d.timings.observer_s.max(d.timings.controller_s) + d.timings.certificate_s
+        }),
     };
     let r = BenchReport {
         range_design,

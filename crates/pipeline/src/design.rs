@@ -304,7 +304,7 @@ where
     // The observer (§3) and the controller (§5) each see only the plant, so they are solved
     // side by side; each is deterministic, so the answers are those of two calls in a row, and
     // the observer's error, when both fail, is the one reported, as before.
-    let ((observer, observer_s), (controller, controller_s)) = rayon::join(
+    let ((observer, observer_s), (controller, controller_s)) = side_by_side(
         || timed(|| design_observer(&plant, &options)),
         || timed(|| controller(&plant)),
     );
@@ -348,10 +348,9 @@ where
     })
 }
 
-/// The steady-state yaw rate per rad of steer of a linear vertex, `[0 1] (−A⁻¹ B)`.
 /// Both certificates of METHOD.md §6, the FTC law's and the no-FTC law's, of one loop with
-/// `C_z = I`. They share only the loop's data, so they are solved side by side (two threads
-/// when there are two cores); each solve is deterministic, so the answers are exactly those of
+/// `C_z = I`. They share only the loop's data, so they are solved side by side (the no-FTC one
+/// on a second thread, [`side_by_side`]); each solve is deterministic, so the answers are exactly those of
 /// two calls in a row and only the wall time changes. `tsftc design` and `tsftc bench` both
 /// time this call.
 pub fn certify_both(
@@ -361,10 +360,29 @@ pub fn certify_both(
     Result<Certificate, synth::SynthError>,
     Result<Certificate, synth::SynthError>,
 ) {
-    rayon::join(
+    side_by_side(
         || certify(loop_data, Law::Ftc, None, margin),
         || certify(loop_data, Law::NoFtc, None, margin),
     )
+}
+
+/// `(a(), b())`, `b` on a scoped thread of its own while `a` runs on the calling one. A scoped
+/// thread rather than rayon: rayon's global pool, once started, does not survive a `fork` (a
+/// Python `multiprocessing` child of a process that had designed would hang on its first
+/// design, rayon-rs/rayon#708), and a scoped thread leaves nothing behind. A panic on either
+/// side is raised again here, after both have finished.
+fn side_by_side<RA, RB>(a: impl FnOnce() -> RA, b: impl FnOnce() -> RB + Send) -> (RA, RB)
+where
+    RB: Send,
+{
+    std::thread::scope(|scope| {
+        let other = scope.spawn(b);
+        let ra = a();
+        match other.join() {
+            Ok(rb) => (ra, rb),
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
+    })
 }
 
 /// `f()` and its wall time in seconds.
@@ -374,6 +392,7 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
     (out, t0.elapsed().as_secs_f64())
 }
 
+/// The steady-state yaw rate per rad of steer of a linear vertex, `[0 1] (−A⁻¹ B)`.
 fn steady_yaw_gain(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<f64, Error> {
     let x = a
         .clone()

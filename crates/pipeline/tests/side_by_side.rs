@@ -36,6 +36,20 @@ fn side_by_side_stages_give_the_answers_of_sequential_calls() {
         );
         assert_eq!(observer.lmi.iterations, design.observer.lmi.iterations);
 
+        // the controller, solved beside the observer, as the [ts] front end poses it
+        let controller = synth::controller::design_controller_robust(
+            &design.plant.a,
+            &design.plant.b,
+            &[],
+            &design.plant.c,
+            &case.controller,
+        )
+        .unwrap();
+        for (k, (a, b)) in controller.k.iter().zip(&design.controller.k).enumerate() {
+            same_matrix(&format!("{name}: controller K_{k}"), a, b);
+        }
+        assert_eq!(controller.lmi.iterations, design.controller.lmi.iterations);
+
         let data = design.closed_loop();
         let margin = design.certificate_margin;
         for (law, stored) in [

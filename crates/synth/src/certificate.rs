@@ -405,12 +405,14 @@ pub struct Certificate {
 pub const CERTIFICATE_P_BOUND: f64 = 1e4;
 
 /// The duality gap at which the certificate's first solve stops
-/// (`crate::scaling::solve_dissipation_to_gap`): on γ̃² = (η/η_lb)², which is at least 1 at
-/// any certificate since the vertex H∞ norm η_lb is a lower bound of η, so the kept η² is within
-/// 10⁻⁶ relative of the dual bound of the bounded problem — a thousand times closer than the
-/// smallest back-off (10⁻³, `lmi::BACK_OFFS`) that repaired the full-accuracy solve's boundary
-/// point before. The point is still kept only if it ends `Solved` and passes the strict f64
-/// re-check; the feasibility tolerance and the margins are unchanged.
+/// (`crate::scaling::solve_dissipation_to_gap`), on γ̃² = (η/η_lb)²: at least 1 at any
+/// certificate, since the vertex H∞ norm η_lb is a lower bound of η, so the kept η² is within
+/// 10⁻⁶ relative of the dual bound of the bounded problem with its margins (to the solver's
+/// dual residual) — against the 10⁻³ or more of the back-off (`lmi::BACK_OFFS`) that repaired
+/// the full solve's boundary point before. This solve stops at gap 10⁻⁶ and feasibility 10⁻⁹
+/// (the `lmi` defaults, which the relaxed fallback of `crate::solve_recentred` used already),
+/// where the full solve asks 10⁻¹⁰ for both; neither tolerance enters the verdict, which is the
+/// unchanged strict f64 re-check of every original vertex matrix and of P ≻ 0.
 pub const CERTIFICATE_GAP: f64 = 1e-6;
 
 fn vertex_matrix(p: &DMatrix<f64>, v: &Vertex, czz: &DMatrix<f64>, eta2: f64) -> DMatrix<f64> {
@@ -518,10 +520,11 @@ pub fn certify(
         spent_iterations += d.solution.total_iterations();
         spent_seconds += d.solution.total_solve_seconds();
     };
-    // First one solve stopped on the central path at the gap CERTIFICATE_GAP: inside the
-    // feasible set, so it ends `Solved` and passes the strict re-check where the solve driven to
-    // the default gap stalls on the boundary of a degenerate optimum. Only when it does not is
-    // the bounded problem solved to the default gap (and, below, backed off).
+    // First one solve stopped early at the gap CERTIFICATE_GAP: its iterate is still near the
+    // central path, cone slacks of the order of the gap, so it usually (not always: it is
+    // feasible only to the solver's tolerance) passes the strict re-check where the solve
+    // driven to 1e-10 stalls on the boundary of a degenerate optimum. Only when it does not is
+    // the bounded problem solved to 1e-10 (and, below, backed off).
     let near = solve_dissipation_to_gap(
         sc.clone(),
         &av,
@@ -533,7 +536,13 @@ pub fn certify(
         names,
     )
     .map_err(e)?;
-    let bounded = if near.solution.status == lmi::Status::Solved && passes(&near) {
+    // kept only if Solved, through the strict re-check of every vertex, and with P ≻ 0 by its
+    // eigenvalues (implied by the re-check when a vertex is Hurwitz; asked anyway, so that a
+    // borderline point never pre-empts the full solve)
+    let keep_near = near.solution.status == lmi::Status::Solved
+        && passes(&near)
+        && SymmetricEigen::new(near.p.clone()).eigenvalues.min() > 0.0;
+    let bounded = if keep_near {
         near
     } else {
         spend(&near);
@@ -580,6 +589,9 @@ pub fn certify(
     }
     let sol = &d.solution;
     let mut lmi = LmiReport::from_solution(sol);
+    if keep_near {
+        lmi.stopped_at_gap = Some(CERTIFICATE_GAP);
+    }
     lmi.prior_iterations += spent_iterations;
     lmi.solve_seconds += spent_seconds;
     // Distinct vertex LMIs solved (equal vertices, e.g. from equal gains, are imposed once;

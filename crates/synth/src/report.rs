@@ -19,6 +19,11 @@ pub struct LmiReport {
     /// Relative back-off of the objective of the reported solve (`lmi::Problem::solve_backed_off`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub back_off: Option<f64>,
+    /// The duality-gap tolerance the reported solve stopped at when it is not the solver's
+    /// default: the certificate's first solve (`crate::certificate::CERTIFICATE_GAP`, METHOD.md
+    /// §6 "Stopping early on the central path").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopped_at_gap: Option<f64>,
     /// Seconds building the Clarabel problem.
     pub build_seconds: f64,
     /// Seconds in Clarabel (every solve, the prior ones included).
@@ -47,6 +52,7 @@ impl LmiReport {
             prior_iterations: sol.total_iterations() - sol.iterations,
             search_status: sol.prior.first().map(|p| p.status),
             back_off: sol.back_off,
+            stopped_at_gap: None,
             build_seconds: sol.build_seconds,
             solve_seconds: sol.total_solve_seconds(),
             primal_residual: sol.primal_residual,
@@ -75,6 +81,9 @@ impl LmiReport {
                 s += &format!(" ({} it. in earlier solves)", self.prior_iterations);
             }
             _ => {}
+        }
+        if let Some(gap) = self.stopped_at_gap {
+            s += &format!(" (stopped at duality gap {gap:e})");
         }
         s
     }

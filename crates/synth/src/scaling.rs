@@ -236,15 +236,16 @@ pub fn solve_dissipation_bounded(
 
 /// The problem of [`solve_dissipation_bounded`] (γ² minimised, P̃ ⪯ p̄ I when `p_bound` is
 /// `Some(p̄)`) in ONE solve, stopped at the duality gap `gap` (absolute and relative, on the
-/// scaled γ̃² = (γ/γ_ref)²) instead of the solver's default: the interior-point iterate there is
-/// a point of the central path, strictly inside the feasible set (its slacks are of the order of
-/// the gap, not zero), with γ̃² at most `gap` above the dual bound of the same problem. At the
-/// degenerate optimum of most certificates the iterate driven to the default gap sits on the
-/// boundary and fails the strict re-check, which the back-off of `lmi::Problem::solve_backed_off`
-/// then repairs by re-solving the level set `c ≤ c*(1 + δ)`, δ ≥ 10⁻³, from scratch; stopping on
-/// the central path costs no second solve and leaves γ² far closer to the optimum. The feasibility
-/// tolerance and the margins are the problem's own (`lmi::Settings::default`). The caller decides
-/// from the status and its own re-check whether to keep the answer.
+/// scaled γ̃² = (γ/γ_ref)²) instead of driven to 10⁻¹⁰ as `crate::solve_recentred` does: the
+/// interior-point iterate there is still near the central path, its cone slacks of the order of
+/// the gap rather than zero, and γ̃² at most `gap` above the dual bound of the same problem (to
+/// the dual residual). At the degenerate optimum of most certificates the iterate driven to
+/// 10⁻¹⁰ sits on the boundary and fails the strict re-check, which the back-off of
+/// `lmi::Problem::solve_backed_off` repairs by re-solving the level set `c ≤ c*(1 + δ)`,
+/// δ ≥ 10⁻³, from scratch; stopping early costs no second solve and leaves γ² closer to the
+/// optimum. The iterate is feasible only to the solver's tolerance (the `lmi::Settings` default,
+/// 10⁻⁹), so it is usually, not always, strictly feasible: the caller keeps it only if it ends
+/// `Solved` and passes its own strict f64 re-check. Margins as in [`solve_dissipation_bounded`].
 #[allow(clippy::too_many_arguments)]
 pub fn solve_dissipation_to_gap(
     sc: Congruence,

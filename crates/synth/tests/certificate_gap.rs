@@ -60,19 +60,21 @@ fn a_kept_answer_on_one_system_is_its_hinf_norm_to_the_gap() {
             gamma >= norm * (1.0 - 1e-9),
             "case {case}: γ {gamma} below the H∞ norm {norm}"
         );
-        // γ̃² = (γ/‖G‖∞)² is within the gap of a dual bound (≤ 1 + the margin's share), so γ
-        // is within half the gap, relative; the full gap leaves room for the margin. A
-        // back-off of 10⁻³ (the smallest of `lmi::BACK_OFFS`) would be 5·10⁻⁴ here.
+        // γ̃² = (γ/‖G‖∞)² is within the gap of a dual bound of the margined problem, whose
+        // optimum lies a little above 1 (the margin's share), so γ is within about half the gap
+        // plus that share (7.5e-7 at worst here); the bound is the full gap. A back-off of 10⁻³
+        // (the smallest of `lmi::BACK_OFFS`) would be 5·10⁻⁴ here.
         assert!(
             excess <= CERTIFICATE_GAP,
             "case {case}: γ {gamma} is {excess:.2e} above the H∞ norm {norm}"
         );
     }
     // The first solve exists to spare the full one: on these well-conditioned systems it must
-    // be kept at least half the time (the rest end with a point the strict re-check refuses —
-    // some below the exact norm — and the certificate goes on to the full solve).
+    // be kept at least three times in four (56 of 60 when measured; the rest end `Solved` with
+    // a point the strict re-check refuses — three of the four below the exact norm, feasible
+    // only to the solver's tolerance — and the certificate goes on to the full solve).
     assert!(
-        2 * kept >= tried,
+        4 * kept >= 3 * tried,
         "kept {kept} of {tried} (worst excess {worst_excess:.2e})"
     );
 }
