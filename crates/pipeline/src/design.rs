@@ -350,9 +350,9 @@ where
 
 /// Both certificates of METHOD.md §6, the FTC law's and the no-FTC law's, of one loop with
 /// `C_z = I`. They share only the loop's data, so they are solved side by side (the no-FTC one
-/// on a second thread, [`side_by_side`]); each solve is deterministic, so the answers are exactly those of
-/// two calls in a row and only the wall time changes. `tsftc design` and `tsftc bench` both
-/// time this call.
+/// on a second thread, [`side_by_side`]); each solve is deterministic, so the answers are
+/// exactly those of two calls in a row and only the wall time changes. `tsftc design` and
+/// `tsftc bench` both time this call.
 pub fn certify_both(
     loop_data: &LoopData,
     margin: f64,
