@@ -98,8 +98,9 @@ impl CertifiedBudget {
 pub struct Timings {
     /// Tyre fit.
     pub fit_s: f64,
-    /// Observer LMI (build + solve), on its own thread: it runs beside the controller, so the
-    /// stage's wall time is the larger of the two, not their sum.
+    /// Observer LMI (build + solve). It is solved beside the controller (the controller on a
+    /// second thread, `side_by_side`), so the stage's wall time is the larger of the two, not
+    /// their sum.
     pub observer_s: f64,
     /// Controller LMI(s), beside the observer.
     pub controller_s: f64,
