@@ -171,6 +171,9 @@ pub struct Problem {
     objective: Objective,
     /// Solver settings.
     pub settings: Settings,
+    /// The back-offs [`Problem::solve_backed_off`] tries, in turn ([`BACK_OFFS`] unless
+    /// [`Problem::set_back_offs`] chose others).
+    back_offs: Vec<(f64, bool)>,
 }
 
 impl Default for Problem {
@@ -189,7 +192,22 @@ impl Problem {
             constraints: Vec::new(),
             objective: Objective::Feasibility,
             settings: Settings::default(),
+            back_offs: BACK_OFFS.to_vec(),
         }
+    }
+
+    /// The back-offs [`Problem::solve_backed_off`] tries, in turn: (relative δ, keep the
+    /// objective), as in [`BACK_OFFS`]. For a problem whose caller knows that a form of
+    /// [`BACK_OFFS`] cannot end `Solved` there (and would only cost a solve), e.g.
+    /// [`PAPER_OBSERVER_BACK_OFFS`]. An empty list is refused: the back-off would never run.
+    pub fn set_back_offs(&mut self, back_offs: &[(f64, bool)]) -> Result<(), LmiError> {
+        if back_offs.is_empty() || back_offs.iter().any(|&(d, _)| !(d.is_finite() && d > 0.0)) {
+            return Err(LmiError::Setting(format!(
+                "back-offs {back_offs:?}: need at least one, each δ finite and > 0"
+            )));
+        }
+        self.back_offs = back_offs.to_vec();
+        Ok(())
     }
 
     fn add_var(&mut self, name: &str, kind: VarKind, rows: usize, cols: usize) -> Var {
@@ -455,7 +473,7 @@ impl Problem {
             return Ok(None);
         }
         let mut prior = vec![PriorSolve::of(first)];
-        for (delta, keep_objective) in BACK_OFFS {
+        for &(delta, keep_objective) in &self.back_offs {
             // relative to |c*|; an optimum of exactly 0 is backed off by δ·1e-9 absolute
             let step = delta * optimum.abs().max(1e-9);
             let level = if minimize {
@@ -555,6 +573,14 @@ impl Problem {
 /// the objective held at the level, which the paper observer structure needs (its feasibility
 /// form stalls up to 3 %); last the feasibility form at 1 %.
 pub const BACK_OFFS: [(f64, bool); 3] = [(1e-3, false), (1e-2, true), (1e-2, false)];
+
+/// [`BACK_OFFS`] without its first form, for the observer LMIs of the paper's structure
+/// (METHOD.md §3a): there the feasibility form stalls at 0.1 % (measured on vehicle-paper:
+/// `InsufficientProgress` after 21 iterations, 14 ms of its 40; and at every one of the seven
+/// speeds and frictions of U ∈ {15…40} m/s, μ ∈ {0.6, 1} where the observer backs off), so it
+/// is not tried. A failed form changes nothing but the record of earlier solves, so the point
+/// returned is the one [`BACK_OFFS`] returns, one solve sooner.
+pub const PAPER_OBSERVER_BACK_OFFS: [(f64, bool); 2] = [(1e-2, true), (1e-2, false)];
 
 /// Rejects an expression that is not symmetric in every realisation of the variables.
 fn check_symmetric(expr: &Expr, name: &str) -> Result<(), LmiError> {

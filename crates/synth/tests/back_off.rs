@@ -148,3 +148,71 @@ fn a_degenerate_optimum_is_backed_off_solved_and_verified() {
     // these optima are degenerate: the back-off, not the plain solve, is what is tested here
     assert!(backed >= 4, "only {backed} of 8 loops backed off");
 }
+
+#[test]
+fn a_back_off_that_fails_leaves_only_its_record() {
+    // `lmi::PAPER_OBSERVER_BACK_OFFS` drops a form of `lmi::BACK_OFFS` that stalls on the paper
+    // observer: sound only if a failed form changes nothing but the record of earlier solves.
+    // A level δ = 10⁻¹² above the optimum is inside the solver's tolerance, so that form fails
+    // like the stalled one; the point that follows it must be the one the next form gives alone.
+    let mut compared = 0;
+    for (gain, twin) in [(-0.05, 0.2), (-0.002, 0.0), (-0.02, 0.5), (-0.1, 0.1)] {
+        let data = common::vehicle_like_loop(gain, twin);
+        for law in [Law::Ftc, Law::NoFtc] {
+            let verts = closed_loop_vertices(&data, law).unwrap();
+            let na = verts[0].a.nrows();
+            let vertices: Vec<_> = verts.iter().map(|v| (v.a.clone(), v.b.clone())).collect();
+            let (mut prob, _, _) = bounded_real(&vertices, &DMatrix::identity(na, na));
+            let what = format!("gain {gain}, twin {twin}, {law:?}");
+            prob.set_back_offs(&[(1e-12, false), (1e-2, true)]).unwrap();
+            let with_failed = prob.solve_backed_off(1e-4).unwrap();
+            if with_failed.back_off != Some(1e-2) || with_failed.prior.len() != 2 {
+                continue; // the plain solve was clean, or the tiny level did not fail here
+            }
+            prob.set_back_offs(&[(1e-2, true)]).unwrap();
+            let alone = prob.solve_backed_off(1e-4).unwrap();
+            assert_eq!(alone.back_off, Some(1e-2), "{what}");
+            assert_eq!(
+                alone.prior.len(),
+                1,
+                "{what}: only the first solve before it"
+            );
+            assert_eq!(
+                alone.x, with_failed.x,
+                "{what}: the failed form changed the point"
+            );
+            assert_eq!(alone.status, with_failed.status, "{what}");
+            assert_eq!(
+                (alone.prior[0].status, alone.prior[0].iterations),
+                (with_failed.prior[0].status, with_failed.prior[0].iterations),
+                "{what}: the same first solve"
+            );
+            compared += 1;
+        }
+    }
+    assert!(
+        compared >= 6,
+        "only {compared} loops had a failing first form"
+    );
+}
+
+#[test]
+fn a_back_off_schedule_is_checked() {
+    let (mut prob, _, _) = bounded_real(
+        &[(DMatrix::identity(1, 1) * -1.0, DMatrix::identity(1, 1))],
+        &DMatrix::identity(1, 1),
+    );
+    for bad in [
+        &[][..],
+        &[(0.0, false)][..],
+        &[(f64::NAN, true)][..],
+        &[(1e-2, true), (-1e-3, false)][..],
+    ] {
+        let err = prob.set_back_offs(bad).unwrap_err();
+        assert!(
+            matches!(&err, lmi::LmiError::Setting(m) if m.contains("back-offs")),
+            "{bad:?}: {err}"
+        );
+    }
+    prob.set_back_offs(&lmi::PAPER_OBSERVER_BACK_OFFS).unwrap();
+}
