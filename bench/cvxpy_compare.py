@@ -9,9 +9,10 @@ Optional, not part of the tests (issue 11 item 3). Needs `pip install cvxpy clar
 It reads the plant, the observer, the gains and tsftc's own timings from design.json and poses,
 from the same numbers and with the same margins:
 
-- the observer LMIs of METHOD.md §3c ("mismatch as perturbation") for the output-injection
-  structure (§3b: P full, Y_j = P T K_j, every plant vertex × observer rule, the disk region),
-  when the design used that structure (the paper structure of §3a is not posed here);
+- the observer LMIs of METHOD.md §3c ("mismatch as perturbation") for the structure the design
+  used: the output injection of §3b (P full, Y_j = P T K_j) or the paper's of §3a
+  (P = diag(P11, P12), N1, N2), every plant vertex × observer rule, and the disk region
+  (`--disk`, the case's); the augmented variant is not posed here;
 - the controller LMIs of §5 in the unscaled Crusius–Trofino form (Q ⪰ I, C_r Q = M C_r, all
   pairs He(A_j Q + B_j F_k C_r) + 2αQ ≺ 0, minimise t ≥ ‖F_k‖), when the design used it;
 - both certificates of §6 (FTC and no FTC): one P for every closed-loop vertex (i, j, k),
@@ -163,6 +164,45 @@ def observer(plant, obs, opts_margin=1e-7, weight_gamma=1.0, weight_lambda=1e-3)
     return prob, lambda: (float(np.sqrt(g2.value)), float(np.sqrt(l2.value)))
 
 
+def paper_observer(plant, obs, opts_margin=1e-7, weight_gamma=1.0, weight_lambda=1e-3):
+    """§3c perturbation variant with the §3a paper structure (P = diag(P11, P12), N1, N2; s = p)."""
+    a_nom, b_nom = [mat(a) for a in plant["A"]], [mat(b) for b in plant["B"]]
+    c, bd = mat(plant["C"]), mat(plant["Bd"])
+    n, p, mm, nd = a_nom[0].shape[0], c.shape[0], b_nom[0].shape[1], bd.shape[1]
+    ne = n + p
+    P11 = cp.Variable((n, n), symmetric=True)
+    P12 = cp.Variable((p, p), symmetric=True)
+    N1, N2 = cp.Variable((n, p)), cp.Variable((p, p))
+    g2, l2 = cp.Variable(), cp.Variable()
+    cons = [P11 >> opts_margin * np.eye(n), P12 >> opts_margin * np.eye(p)]
+    # P E⁻¹ S_j = [[P11 A_j + N1 C, N1], [−P12 C A_j − N2 C, −N2]], P T Ī = [P11; −P12 C]
+    ptm = [cp.bmat([[P11 @ a + N1 @ c, N1], [-P12 @ (c @ a) - N2 @ c, -N2]]) for a in a_nom]
+    pti = cp.vstack([P11, -P12 @ c])
+    P = cp.bmat([[P11, np.zeros((n, p))], [np.zeros((p, n)), P12]])
+    for v in plant["vertices"]:
+        va, vb = mat(v["A"]), mat(v["B"])
+        for j in range(len(a_nom)):
+            da, db = va - a_nom[j], vb - b_nom[j]
+            top = ptm[j] + ptm[j].T + np.eye(ne)
+            off = cp.hstack([pti @ da, pti @ db, pti @ bd])
+            low = cp.bmat(
+                [
+                    [-l2 * np.eye(n), np.zeros((n, mm)), np.zeros((n, nd))],
+                    [np.zeros((mm, n)), -l2 * np.eye(mm), np.zeros((mm, nd))],
+                    [np.zeros((nd, n)), np.zeros((nd, mm)), -g2 * np.eye(nd)],
+                ]
+            )
+            cons.append(neg_def(cp.bmat([[top, off], [off.T, low]]), opts_margin))
+    disk = obs.get("disk")
+    if disk:
+        centre, radius = -disk[0], disk[1]
+        for j in range(len(a_nom)):
+            m = cp.bmat([[-radius * P, centre * P + ptm[j]], [(centre * P + ptm[j]).T, -radius * P]])
+            cons.append(neg_def(m, opts_margin))
+    prob = cp.Problem(cp.Minimize(weight_gamma * g2 + weight_lambda * l2), cons)
+    return prob, lambda: (float(np.sqrt(g2.value)), float(np.sqrt(l2.value)))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("design", help="design.json written by `tsftc design`")
@@ -179,6 +219,8 @@ def main():
     problems = []
     if obs["structure"] == "injection":
         problems.append(("observer", lambda: observer(plant, obs), (obs["gamma"], obs["lambda"])))
+    elif obs["structure"] == "paper" and obs.get("variant") == "perturbation":
+        problems.append(("observer (paper)", lambda: paper_observer(plant, obs), (obs["gamma"], obs["lambda"])))
     if not d["controller"].get("scaled") and d.get("performance") is None:
         problems.append(("controller", lambda: controller(plant, d), d["controller"]["gain_bound"]))
     for law, key in [("ftc", "ftc"), ("noftc", "no_ftc")]:
@@ -208,7 +250,7 @@ def main():
     # (wall times in design.json); CVXPY's problems run one after another. Both are printed:
     # the wall time, and the same solves one after another (each LMI report's build + solve
     # seconds, which leave out the certificate's H∞ bound and re-check)
-    with_observer = obs["structure"] == "injection"
+    with_observer = any(n.startswith("observer") for n, _, _ in problems)
     with_controller = any(n == "controller" for n, _, _ in problems)
     wall = t["certificate_s"] + max(
         t["observer_s"] * with_observer, t["controller_s"] * with_controller
