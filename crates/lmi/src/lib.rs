@@ -26,6 +26,5 @@ pub use error::LmiError;
 pub use expr::{Expr, LinForm};
 pub use problem::{
     Constraint, ConstraintKind, Objective, Problem, Settings, Var, VarKind, BACK_OFFS,
-    PAPER_OBSERVER_BACK_OFFS,
 };
 pub use solution::{ConstraintCheck, PriorSolve, Solution, Status};

@@ -174,6 +174,8 @@ pub struct Problem {
     /// The back-offs [`Problem::solve_backed_off`] tries, in turn ([`BACK_OFFS`] unless
     /// [`Problem::set_back_offs`] chose others).
     back_offs: Vec<(f64, bool)>,
+    /// Solve the first two back-offs at once ([`Problem::set_concurrent_back_offs`]).
+    concurrent_back_offs: bool,
 }
 
 impl Default for Problem {
@@ -193,13 +195,14 @@ impl Problem {
             objective: Objective::Feasibility,
             settings: Settings::default(),
             back_offs: BACK_OFFS.to_vec(),
+            concurrent_back_offs: false,
         }
     }
 
     /// The back-offs [`Problem::solve_backed_off`] tries, in turn: (relative δ, keep the
-    /// objective), as in [`BACK_OFFS`]. For a problem whose caller knows that a form of
-    /// [`BACK_OFFS`] cannot end `Solved` there (and would only cost a solve), e.g.
-    /// [`PAPER_OBSERVER_BACK_OFFS`]. An empty list is refused: the back-off would never run.
+    /// objective), as in [`BACK_OFFS`] (the default). A form that fails changes nothing but the
+    /// record of earlier solves; one that is left out may change the answer, where it would
+    /// have succeeded. An empty list is refused: the back-off would never run.
     pub fn set_back_offs(&mut self, back_offs: &[(f64, bool)]) -> Result<(), LmiError> {
         if back_offs.is_empty() || back_offs.iter().any(|&(d, _)| !(d.is_finite() && d > 0.0)) {
             return Err(LmiError::Setting(format!(
@@ -208,6 +211,17 @@ impl Problem {
         }
         self.back_offs = back_offs.to_vec();
         Ok(())
+    }
+
+    /// With `true`, [`Problem::solve_backed_off`] solves the second back-off of its schedule on
+    /// a second thread beside the first, instead of only after the first failed. The answer is
+    /// the same (every solve is deterministic, and the forms are still judged in order); the
+    /// wall time is the slower of the two instead of their sum when the first fails, and one
+    /// solve's work is spent for nothing when it succeeds (that solve is not recorded in
+    /// [`Solution::prior`]). For a problem whose first back-off usually fails, solved where a
+    /// second core is free: the paper observer of METHOD.md §3a, beside the 1 ms controller.
+    pub fn set_concurrent_back_offs(&mut self, on: bool) {
+        self.concurrent_back_offs = on;
     }
 
     fn add_var(&mut self, name: &str, kind: VarKind, rows: usize, cols: usize) -> Var {
@@ -424,8 +438,9 @@ impl Problem {
 
     /// Solves; when the optimum is not reached cleanly (status not [`Status::Solved`], or the
     /// point fails the strict f64 re-check) the objective is **backed off**: the constraints
-    /// are solved again as a feasibility problem with the objective bounded [`BACK_OFFS`]
-    /// (relative) on the far side of the first optimum (`c(x) ≤ c* + δ|c*|` when minimising).
+    /// are solved again as a feasibility problem with the objective bounded by the schedule's δ
+    /// ([`BACK_OFFS`] unless [`Problem::set_back_offs`] chose another; relative) on the far side
+    /// of the first optimum (`c(x) ≤ c* + δ|c*|` when minimising).
     ///
     /// Why: at the exact optimum of many LMI problems strict complementarity fails (measured
     /// on the embedded cases' certificates, observers and controllers: in the active vertex
@@ -439,7 +454,7 @@ impl Problem {
     ///
     /// The returned point is re-checked against the ORIGINAL constraints; its objective (the
     /// value at the point) is at most δ worse than the first optimum; the first solve and any
-    /// failed back-off are kept in [`Solution::prior`]. When no back-off ends `Solved` and
+    /// failed back-off are kept in [`Solution::prior`] (whichever point is returned). When no back-off ends `Solved` and
     /// verified, a verified first point is returned as it is, else
     /// [`Problem::solve_certified`]'s re-centring follows.
     pub fn solve_backed_off(&self, objective_slack: f64) -> Result<Solution, LmiError> {
@@ -447,33 +462,38 @@ impl Problem {
         if (first.status == Status::Solved && first.verified()) || first.status.is_infeasible() {
             return Ok(first);
         }
-        if let Some(backed_off) = self.back_off(&first)? {
+        let (backed_off, tried) = self.back_off(&first)?;
+        if let Some(backed_off) = backed_off {
             return Ok(backed_off);
         }
+        // the failed back-offs cost their iterations whatever point is returned
+        let mut first = first;
+        first.prior.extend(tried);
         if first.verified() {
             return Ok(first);
         }
         self.recentre(first, objective_slack)
     }
 
-    /// The back-off of [`Problem::solve_backed_off`]; `None` when there is no objective, the
-    /// first solve has no point, or no back-off ends `Solved` and verified.
-    fn back_off(&self, first: &Solution) -> Result<Option<Solution>, LmiError> {
+    /// The back-off of [`Problem::solve_backed_off`]: the first form of the schedule that ends
+    /// `Solved` and verified, with the first solve and the failed forms before it as its
+    /// [`Solution::prior`]; or `None` when there is no objective, the first solve has no point,
+    /// or no form succeeds, with the records of the forms that ran.
+    fn back_off(&self, first: &Solution) -> Result<(Option<Solution>, Vec<PriorSolve>), LmiError> {
         let (expr, minimize) = match &self.objective {
             Objective::Minimize(e) => (e, true),
             Objective::Maximize(e) => (e, false),
-            Objective::Feasibility => return Ok(None),
+            Objective::Feasibility => return Ok((None, Vec::new())),
         };
         // Only a point the solver calls (almost) optimal locates the optimum; the last iterate
         // of a stalled or interrupted solve may be far from it.
         let Some(optimum) = first.objective.filter(|v| v.is_finite()) else {
-            return Ok(None);
+            return Ok((None, Vec::new()));
         };
         if !first.status.has_point() {
-            return Ok(None);
+            return Ok((None, Vec::new()));
         }
-        let mut prior = vec![PriorSolve::of(first)];
-        for &(delta, keep_objective) in &self.back_offs {
+        let solve_form = |&(delta, keep_objective): &(f64, bool)| -> Result<Solution, LmiError> {
             // relative to |c*|; an optimum of exactly 0 is backed off by δ·1e-9 absolute
             let step = delta * optimum.abs().max(1e-9);
             let level = if minimize {
@@ -505,15 +525,50 @@ impl Problem {
             // reporting the original objective at the point
             sol.checks = crate::solution::recheck(self, &sol.x);
             sol.objective = Some(expr.entry(0, 0).eval(&sol.x));
+            sol.back_off = Some(delta);
+            Ok(sol)
+        };
+        // The second form solved beside the first (`set_concurrent_back_offs`): every solve is
+        // deterministic and the forms are judged in the schedule's order below, so the answer
+        // is the one the forms give one after another.
+        let mut ahead = None;
+        let mut solved_first = None;
+        if self.concurrent_back_offs && self.back_offs.len() > 1 {
+            let (a, b) = std::thread::scope(|scope| {
+                let second = scope.spawn(|| solve_form(&self.back_offs[1]));
+                let a = solve_form(&self.back_offs[0]);
+                let b = second
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+                (a, b)
+            });
+            solved_first = Some(a?);
+            ahead = Some(b);
+        }
+        let mut prior = vec![PriorSolve::of(first)];
+        let mut tried = Vec::new();
+        for (index, form) in self.back_offs.iter().enumerate() {
+            // a form solved ahead is used in its turn; its error too counts only then, as when
+            // the forms run one after another
+            let ready = match index {
+                0 => solved_first.take().map(Ok),
+                1 => ahead.take(),
+                _ => None,
+            };
+            let mut sol = match ready {
+                Some(result) => result?,
+                None => solve_form(form)?,
+            };
             if sol.status == Status::Solved && sol.verified() {
                 sol.prior = prior;
-                sol.back_off = Some(delta);
                 sol.build_seconds += first.build_seconds;
-                return Ok(Some(sol));
+                return Ok((Some(sol), tried));
             }
-            prior.push(PriorSolve::of(&sol));
+            let record = PriorSolve::of(&sol);
+            prior.push(record.clone());
+            tried.push(record);
         }
-        Ok(None)
+        Ok((None, tried))
     }
 
     /// The re-centring of [`Problem::solve_certified`] after a first solve whose point the f64
@@ -573,14 +628,6 @@ impl Problem {
 /// the objective held at the level, which the paper observer structure needs (its feasibility
 /// form stalls up to 3 %); last the feasibility form at 1 %.
 pub const BACK_OFFS: [(f64, bool); 3] = [(1e-3, false), (1e-2, true), (1e-2, false)];
-
-/// [`BACK_OFFS`] without its first form, for the observer LMIs of the paper's structure
-/// (METHOD.md §3a): there the feasibility form stalls at 0.1 % (measured on vehicle-paper:
-/// `InsufficientProgress` after 21 iterations, 14 ms of its 40; and at every one of the seven
-/// speeds and frictions of U ∈ {15…40} m/s, μ ∈ {0.6, 1} where the observer backs off), so it
-/// is not tried. A failed form changes nothing but the record of earlier solves, so the point
-/// returned is the one [`BACK_OFFS`] returns, one solve sooner.
-pub const PAPER_OBSERVER_BACK_OFFS: [(f64, bool); 2] = [(1e-2, true), (1e-2, false)];
 
 /// Rejects an expression that is not symmetric in every realisation of the variables.
 fn check_symmetric(expr: &Expr, name: &str) -> Result<(), LmiError> {

@@ -123,9 +123,11 @@ pub struct Solution {
     pub dual_residual: f64,
     /// One re-check per constraint, in the order they were added.
     pub checks: Vec<ConstraintCheck>,
-    /// Solves that preceded this one and whose points were not kept: the optimum search of
-    /// [`crate::Problem::solve_backed_off`], failed back-offs, the first solve of a re-centring.
-    /// `iterations` counts this solve only; [`Solution::total_iterations`] counts all.
+    /// The other solves of the same call whose points were not kept, in the order they ran: the
+    /// optimum search of [`crate::Problem::solve_backed_off`], failed back-offs (also when none
+    /// succeeds and the first point or a re-centring is returned), the first solve of a
+    /// re-centring. `iterations` counts this solve only; [`Solution::total_iterations`] counts
+    /// all.
     pub prior: Vec<PriorSolve>,
     /// The relative back-off of the objective this point was solved at, if any
     /// ([`crate::Problem::solve_backed_off`]).
@@ -144,6 +146,10 @@ pub struct PriorSolve {
     pub solve_seconds: f64,
     /// The user's objective at its point.
     pub objective: Option<f64>,
+    /// The relative back-off it tried, when it was a back-off of
+    /// [`crate::Problem::solve_backed_off`] (`None` for a first solve or a re-centring).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub back_off: Option<f64>,
 }
 
 impl PriorSolve {
@@ -154,6 +160,7 @@ impl PriorSolve {
             iterations: sol.iterations,
             solve_seconds: sol.solve_seconds,
             objective: sol.objective,
+            back_off: sol.back_off,
         }
     }
 }

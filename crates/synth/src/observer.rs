@@ -588,9 +588,9 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
     let df_inv = inv(STEP, "D_f", &plant.df)?;
     let c = &plant.c;
     let mut prob = Problem::new();
-    // its feasibility back-off at 0.1 % stalls (`lmi::PAPER_OBSERVER_BACK_OFFS`)
-    prob.set_back_offs(&lmi::PAPER_OBSERVER_BACK_OFFS)
-        .map_err(&e)?;
+    // its first back-off (feasibility at 0.1 %) stalls on the vehicle (METHOD.md §6, "Backing
+    // off"): solve the second beside it, for the same answer sooner
+    prob.set_concurrent_back_offs(true);
     let p11 = prob.symmetric("P11", n);
     let p12 = prob.symmetric("P12", p);
     let n1 = prob.full("N1", n, p);

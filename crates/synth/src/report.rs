@@ -50,7 +50,12 @@ impl LmiReport {
             status: sol.status,
             iterations: sol.iterations,
             prior_iterations: sol.total_iterations() - sol.iterations,
-            search_status: sol.prior.first().map(|p| p.status),
+            // the first solve, when another point was kept (back-offs ran after it)
+            search_status: sol
+                .prior
+                .iter()
+                .find(|p| p.back_off.is_none())
+                .map(|p| p.status),
             back_off: sol.back_off,
             stopped_at_gap: None,
             build_seconds: sol.build_seconds,

@@ -149,13 +149,22 @@ fn a_degenerate_optimum_is_backed_off_solved_and_verified() {
     assert!(backed >= 4, "only {backed} of 8 loops backed off");
 }
 
+/// The record of a solve, to compare two answers' histories.
+fn history(sol: &lmi::Solution) -> Vec<(Status, u32, Option<f64>)> {
+    sol.prior
+        .iter()
+        .map(|p| (p.status, p.iterations, p.back_off))
+        .collect()
+}
+
 #[test]
-fn a_back_off_that_fails_leaves_only_its_record() {
-    // `lmi::PAPER_OBSERVER_BACK_OFFS` drops a form of `lmi::BACK_OFFS` that stalls on the paper
-    // observer: sound only if a failed form changes nothing but the record of earlier solves.
-    // A level δ = 10⁻¹² above the optimum is inside the solver's tolerance, so that form fails
-    // like the stalled one; the point that follows it must be the one the next form gives alone.
-    let mut compared = 0;
+fn back_offs_solved_at_once_give_the_answer_of_back_offs_in_turn() {
+    // `Problem::set_concurrent_back_offs` (the paper observer) solves the second back-off beside
+    // the first. The answer must be the one the forms give one after another, whether the
+    // first form succeeds (the default schedule on most of these loops) or fails (a level
+    // δ = 10⁻¹² above the optimum, inside the solver's tolerance, cannot end `Solved` and
+    // verified), bit for bit, with the same record of earlier solves.
+    let (mut first_kept, mut second_kept) = (0, 0);
     for (gain, twin) in [(-0.05, 0.2), (-0.002, 0.0), (-0.02, 0.5), (-0.1, 0.1)] {
         let data = common::vehicle_like_loop(gain, twin);
         for law in [Law::Ftc, Law::NoFtc] {
@@ -163,36 +172,65 @@ fn a_back_off_that_fails_leaves_only_its_record() {
             let na = verts[0].a.nrows();
             let vertices: Vec<_> = verts.iter().map(|v| (v.a.clone(), v.b.clone())).collect();
             let (mut prob, _, _) = bounded_real(&vertices, &DMatrix::identity(na, na));
-            let what = format!("gain {gain}, twin {twin}, {law:?}");
-            prob.set_back_offs(&[(1e-12, false), (1e-2, true)]).unwrap();
-            let with_failed = prob.solve_backed_off(1e-4).unwrap();
-            if with_failed.back_off != Some(1e-2) || with_failed.prior.len() != 2 {
-                continue; // the plain solve was clean, or the tiny level did not fail here
+            for schedule in [&lmi::BACK_OFFS[..], &[(1e-12, false), (1e-2, true)][..]] {
+                let what = format!("gain {gain}, twin {twin}, {law:?}, {schedule:?}");
+                prob.set_back_offs(schedule).unwrap();
+                prob.set_concurrent_back_offs(false);
+                let in_turn = prob.solve_backed_off(1e-4).unwrap();
+                prob.set_concurrent_back_offs(true);
+                let at_once = prob.solve_backed_off(1e-4).unwrap();
+                assert_eq!(at_once.x, in_turn.x, "{what}: another point");
+                assert_eq!(at_once.status, in_turn.status, "{what}");
+                assert_eq!(at_once.back_off, in_turn.back_off, "{what}");
+                assert_eq!(history(&at_once), history(&in_turn), "{what}");
+                match in_turn.back_off {
+                    Some(d) if d == schedule[0].0 => first_kept += 1,
+                    Some(d) if d == schedule[1].0 => second_kept += 1,
+                    _ => {}
+                }
             }
-            prob.set_back_offs(&[(1e-2, true)]).unwrap();
-            let alone = prob.solve_backed_off(1e-4).unwrap();
-            assert_eq!(alone.back_off, Some(1e-2), "{what}");
-            assert_eq!(
-                alone.prior.len(),
-                1,
-                "{what}: only the first solve before it"
-            );
-            assert_eq!(
-                alone.x, with_failed.x,
-                "{what}: the failed form changed the point"
-            );
-            assert_eq!(alone.status, with_failed.status, "{what}");
-            assert_eq!(
-                (alone.prior[0].status, alone.prior[0].iterations),
-                (with_failed.prior[0].status, with_failed.prior[0].iterations),
-                "{what}: the same first solve"
-            );
-            compared += 1;
         }
     }
+    // both branches of the concurrent path are exercised (measured: 3 and 13)
     assert!(
-        compared >= 6,
-        "only {compared} loops had a failing first form"
+        first_kept >= 2 && second_kept >= 8,
+        "first form kept {first_kept}, second {second_kept} times"
+    );
+}
+
+#[test]
+fn failed_back_offs_are_counted_whichever_point_is_returned() {
+    // With a schedule whose only form fails, the first point (or a re-centring) is returned;
+    // the failed form's iterations still belong to the answer's cost, and the report does not
+    // call that form the search.
+    let data = common::vehicle_like_loop(-0.05, 0.2);
+    let verts = closed_loop_vertices(&data, Law::Ftc).unwrap();
+    let na = verts[0].a.nrows();
+    let vertices: Vec<_> = verts.iter().map(|v| (v.a.clone(), v.b.clone())).collect();
+    let (mut prob, _, _) = bounded_real(&vertices, &DMatrix::identity(na, na));
+    prob.set_back_offs(&[(1e-12, false)]).unwrap();
+    let sol = prob.solve_backed_off(1e-4).unwrap();
+    assert_eq!(sol.back_off, None, "the tiny level was expected to fail");
+    let failed: Vec<_> = sol
+        .prior
+        .iter()
+        .filter(|p| p.back_off == Some(1e-12))
+        .collect();
+    assert_eq!(failed.len(), 1, "{:?}", history(&sol));
+    assert!(failed[0].iterations > 0);
+    assert!(sol.total_iterations() >= sol.iterations + failed[0].iterations);
+    let report = synth::LmiReport::from_solution(&sol);
+    assert_eq!(
+        report.prior_iterations,
+        sol.total_iterations() - sol.iterations
+    );
+    // a search is reported only when a first solve precedes the kept point (a re-centring)
+    let first_is_prior = sol.prior.iter().any(|p| p.back_off.is_none());
+    assert_eq!(
+        report.search_status.is_some(),
+        first_is_prior,
+        "{:?}",
+        history(&sol)
     );
 }
 
@@ -214,5 +252,5 @@ fn a_back_off_schedule_is_checked() {
             "{bad:?}: {err}"
         );
     }
-    prob.set_back_offs(&lmi::PAPER_OBSERVER_BACK_OFFS).unwrap();
+    prob.set_back_offs(&lmi::BACK_OFFS).unwrap();
 }
