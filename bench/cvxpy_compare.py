@@ -217,9 +217,10 @@ def main():
     margin = d["certificate_margin"]
     obs = dict(obs, disk=[float(x) for x in args.disk.split(",")] if args.disk else None)
     problems = []
-    if obs["structure"] == "injection":
+    perturbation = obs.get("variant") == "perturbation"  # the augmented variant is not posed
+    if obs["structure"] == "injection" and perturbation:
         problems.append(("observer", lambda: observer(plant, obs), (obs["gamma"], obs["lambda"])))
-    elif obs["structure"] == "paper" and obs.get("variant") == "perturbation":
+    elif obs["structure"] == "paper" and perturbation:
         problems.append(("observer (paper)", lambda: paper_observer(plant, obs), (obs["gamma"], obs["lambda"])))
     if not d["controller"].get("scaled") and d.get("performance") is None:
         problems.append(("controller", lambda: controller(plant, d), d["controller"]["gain_bound"]))
@@ -248,8 +249,9 @@ def main():
     t = d["timings"]
     # tsftc solves the observer beside the controller and the two certificates side by side
     # (wall times in design.json); CVXPY's problems run one after another. Both are printed:
-    # the wall time, and the same solves one after another (each LMI report's build + solve
-    # seconds, which leave out the certificate's H∞ bound and re-check)
+    # the wall time, and the sum of its solves' times (each LMI report's build + solve seconds,
+    # which leave out the certificate's H∞ bound and re-check; the paper observer's two
+    # back-offs run at once and both count)
     with_observer = any(n.startswith("observer") for n, _, _ in problems)
     with_controller = any(n == "controller" for n, _, _ in problems)
     wall = t["certificate_s"] + max(
@@ -263,7 +265,7 @@ def main():
     serial += cost(obs["lmi"]) * with_observer + cost(d["controller"]["lmi"]) * with_controller
     print(f"  total CVXPY {total * 1e3:.1f} ms, of which Clarabel's own solves {solver_total * 1e3:.1f} ms; "
           f"tsftc for the same stages {wall * 1e3:.1f} ms wall (design.json timings, one run) → "
-          f"{total / max(wall, 1e-12):.1f}×; the same solves one after another "
+          f"{total / max(wall, 1e-12):.1f}×; the sum of its solves' times "
           f"{serial * 1e3:.1f} ms → {total / max(serial, 1e-12):.1f}×")
     # what the same solver costs, without any modelling layer: a bound on what any tool built on
     # Clarabel can gain on these problems by cutting overhead alone
