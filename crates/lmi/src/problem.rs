@@ -214,12 +214,14 @@ impl Problem {
     }
 
     /// With `true`, [`Problem::solve_backed_off`] solves the second back-off of its schedule on
-    /// a second thread beside the first, instead of only after the first failed. The answer is
-    /// the same (every solve is deterministic, and the forms are still judged in order); the
-    /// wall time is the slower of the two instead of their sum when the first fails, and one
-    /// solve's work is spent for nothing when it succeeds (that solve is not recorded in
-    /// [`Solution::prior`]). For a problem whose first back-off usually fails, solved where a
-    /// second core is free: the paper observer of METHOD.md §3a, beside the 1 ms controller.
+    /// a second thread beside the first, instead of only after the first failed (not with a
+    /// time limit or the solver's log). The answer is the same (every solve is deterministic,
+    /// and the forms are still judged in order, an error or panic of the second raised only in
+    /// its turn). When the first fails the wall time is the slower of the two (with contention)
+    /// instead of their sum; when it succeeds, the wall time is also the slower of the two, and
+    /// the second's work is spent for nothing (recorded in [`Solution::unused`]). For a problem
+    /// whose first back-off is known to fail, solved where a second core is free: the paper
+    /// observer of METHOD.md §3a with its disk region, beside the 1 ms controller.
     pub fn set_concurrent_back_offs(&mut self, on: bool) {
         self.concurrent_back_offs = on;
     }
@@ -531,16 +533,19 @@ impl Problem {
         // The second form solved beside the first (`set_concurrent_back_offs`): every solve is
         // deterministic and the forms are judged in the schedule's order below, so the answer
         // is the one the forms give one after another.
+        // Not with a time limit (contention could change which form ends in time) nor with
+        // the solver's log (two logs would interleave).
+        let concurrent = self.concurrent_back_offs
+            && self.back_offs.len() > 1
+            && self.settings.time_limit.is_none()
+            && !self.settings.verbose;
         let mut ahead = None;
         let mut solved_first = None;
-        if self.concurrent_back_offs && self.back_offs.len() > 1 {
+        if concurrent {
             let (a, b) = std::thread::scope(|scope| {
                 let second = scope.spawn(|| solve_form(&self.back_offs[1]));
                 let a = solve_form(&self.back_offs[0]);
-                let b = second
-                    .join()
-                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-                (a, b)
+                (a, second.join())
             });
             solved_first = Some(a?);
             ahead = Some(b);
@@ -550,9 +555,12 @@ impl Problem {
         for (index, form) in self.back_offs.iter().enumerate() {
             // a form solved ahead is used in its turn; its error too counts only then, as when
             // the forms run one after another
+            // (a panic, too: it is raised only if its form's turn comes)
             let ready = match index {
                 0 => solved_first.take().map(Ok),
-                1 => ahead.take(),
+                1 => ahead
+                    .take()
+                    .map(|joined| joined.unwrap_or_else(|panic| std::panic::resume_unwind(panic))),
                 _ => None,
             };
             let mut sol = match ready {
@@ -562,6 +570,9 @@ impl Problem {
             if sol.status == Status::Solved && sol.verified() {
                 sol.prior = prior;
                 sol.build_seconds += first.build_seconds;
+                if let Some(Ok(Ok(unused))) = ahead.take() {
+                    sol.unused.push(PriorSolve::of(&unused));
+                }
                 return Ok((Some(sol), tried));
             }
             let record = PriorSolve::of(&sol);

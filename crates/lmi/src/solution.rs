@@ -132,6 +132,11 @@ pub struct Solution {
     /// The relative back-off of the objective this point was solved at, if any
     /// ([`crate::Problem::solve_backed_off`]).
     pub back_off: Option<f64>,
+    /// Solves run ahead on a second thread whose turn never came
+    /// ([`crate::Problem::set_concurrent_back_offs`]: the second back-off, when the first was
+    /// kept). Not part of the answer's history ([`Solution::prior`] is the same as without
+    /// them) and not in [`Solution::total_iterations`]; their time was spent beside it.
+    pub unused: Vec<PriorSolve>,
     problem_id_vars: Vec<Var>,
 }
 
@@ -337,6 +342,7 @@ pub(crate) fn solve_compiled(
         checks,
         prior: Vec::new(),
         back_off: None,
+        unused: Vec::new(),
         problem_id_vars: problem.vars().to_vec(),
     })
 }

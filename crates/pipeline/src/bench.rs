@@ -19,7 +19,8 @@ pub struct BenchReport {
     pub fit_s: f64,
     /// Observer LMI assembly (s).
     pub observer_build_s: f64,
-    /// Observer solve (s).
+    /// Observer design less its LMI assembly, wall time (s): the solves, the paper observer's
+    /// two concurrent back-offs counted once, and the recovery of its matrices.
     pub observer_solve_s: f64,
     /// Controller synthesis (s).
     pub controller_s: f64,
@@ -147,9 +148,12 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
     let (mut ob, mut os, mut ct, mut ce) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut last = None;
     for _ in 0..5 {
+        let started = Instant::now();
         let obs = design_observer(&plant, &case.observer)?;
         ob.push(obs.lmi.build_seconds);
-        os.push(obs.lmi.solve_seconds);
+        // wall time: the paper observer's back-offs run two at once, so the sum of its solves'
+        // seconds (`lmi.solve_seconds`) is not the time it takes
+        os.push((started.elapsed().as_secs_f64() - obs.lmi.build_seconds).max(0.0));
         let t0 = Instant::now();
         let ctl = design_controller_robust(
             &plant.a,

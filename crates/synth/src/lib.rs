@@ -40,6 +40,12 @@ pub(crate) fn solve_recentred(prob: &lmi::Problem) -> Result<lmi::Solution, lmi:
     if sol.verified() {
         return Ok(sol);
     }
-    let relaxed = prob.solve_certified(1e-4)?;
-    Ok(if relaxed.verified() { relaxed } else { sol })
+    let mut relaxed = prob.solve_certified(1e-4)?;
+    if !relaxed.verified() {
+        return Ok(sol);
+    }
+    // the tight call's solves cost their iterations too
+    let tight_solves = std::iter::once(lmi::PriorSolve::of(&sol)).chain(sol.prior);
+    relaxed.prior.splice(0..0, tight_solves);
+    Ok(relaxed)
 }

@@ -588,9 +588,13 @@ fn design_paper(plant: &Plant, opts: &ObserverOptions) -> Result<ObserverDesign,
     let df_inv = inv(STEP, "D_f", &plant.df)?;
     let c = &plant.c;
     let mut prob = Problem::new();
-    // its first back-off (feasibility at 0.1 %) stalls on the vehicle (METHOD.md §6, "Backing
-    // off"): solve the second beside it, for the same answer sooner
-    prob.set_concurrent_back_offs(true);
+    // With a disk region the perturbation variant's first back-off (feasibility at 0.1 %) is
+    // measured to stall (METHOD.md §6, "Backing off"): solve the second beside it, for the same
+    // answer sooner. Elsewhere (the augmented variant, no disk) that form can succeed, and the
+    // second would only cost a core.
+    prob.set_concurrent_back_offs(
+        opts.variant == ObserverVariant::Perturbation && opts.disk.is_some(),
+    );
     let p11 = prob.symmetric("P11", n);
     let p12 = prob.symmetric("P12", p);
     let n1 = prob.full("N1", n, p);

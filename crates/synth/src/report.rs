@@ -8,9 +8,9 @@ pub struct LmiReport {
     pub status: Status,
     /// Interior-point iterations of the solve whose point is reported.
     pub iterations: u32,
-    /// Iterations of the solves before it whose points were not kept (the optimum search
-    /// before a back-off, failed attempts; `lmi::Solution::prior`): the total cost is
-    /// `iterations + prior_iterations`.
+    /// Iterations of the other solves whose points were not kept (the optimum search before a
+    /// back-off, failed attempts, also those after a first point that is kept;
+    /// `lmi::Solution::prior`): the total cost is `iterations + prior_iterations`.
     #[serde(default)]
     pub prior_iterations: u32,
     /// Status of the first solve when it was not the one reported (the optimum search).
@@ -83,7 +83,7 @@ impl LmiReport {
                 );
             }
             _ if self.prior_iterations > 0 => {
-                s += &format!(" ({} it. in earlier solves)", self.prior_iterations);
+                s += &format!(" ({} it. in other solves)", self.prior_iterations);
             }
             _ => {}
         }

@@ -183,9 +183,27 @@ fn back_offs_solved_at_once_give_the_answer_of_back_offs_in_turn() {
                 assert_eq!(at_once.status, in_turn.status, "{what}");
                 assert_eq!(at_once.back_off, in_turn.back_off, "{what}");
                 assert_eq!(history(&at_once), history(&in_turn), "{what}");
+                assert!(in_turn.unused.is_empty(), "{what}");
                 match in_turn.back_off {
-                    Some(d) if d == schedule[0].0 => first_kept += 1,
-                    Some(d) if d == schedule[1].0 => second_kept += 1,
+                    Some(d) if d == schedule[0].0 => {
+                        first_kept += 1;
+                        // the second form did run beside the first, and only once
+                        assert_eq!(at_once.unused.len(), 1, "{what}: no solve ran ahead");
+                        assert_eq!(at_once.unused[0].back_off, Some(schedule[1].0), "{what}");
+                        // not with a time limit, where contention could decide the answer
+                        prob.settings.time_limit = Some(60.0);
+                        let limited = prob.solve_backed_off(1e-4).unwrap();
+                        prob.settings.time_limit = None;
+                        assert!(
+                            limited.unused.is_empty(),
+                            "{what}: ran ahead under a time limit"
+                        );
+                    }
+                    Some(d) if d == schedule[1].0 => {
+                        second_kept += 1;
+                        // the form solved ahead is the one used, not solved again
+                        assert!(at_once.unused.is_empty(), "{what}: {:?}", at_once.unused);
+                    }
                     _ => {}
                 }
             }
