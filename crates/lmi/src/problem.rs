@@ -201,8 +201,8 @@ impl Problem {
 
     /// The back-offs [`Problem::solve_backed_off`] tries, in turn: (relative δ, keep the
     /// objective), as in [`BACK_OFFS`] (the default). A form that fails changes nothing but the
-    /// record of earlier solves; one that is left out may change the answer, where it would
-    /// have succeeded. An empty list is refused: the back-off would never run.
+    /// record of the other solves ([`Solution::prior`]); one that is left out may change the
+    /// answer, where it would have succeeded. An empty list is refused: the back-off would never run.
     pub fn set_back_offs(&mut self, back_offs: &[(f64, bool)]) -> Result<(), LmiError> {
         if back_offs.is_empty() || back_offs.iter().any(|&(d, _)| !(d.is_finite() && d > 0.0)) {
             return Err(LmiError::Setting(format!(
@@ -456,8 +456,8 @@ impl Problem {
     ///
     /// The returned point is re-checked against the ORIGINAL constraints; its objective (the
     /// value at the point) is at most δ worse than the first optimum; the first solve and any
-    /// failed back-off are kept in [`Solution::prior`] (whichever point is returned). When no back-off ends `Solved` and
-    /// verified, a verified first point is returned as it is, else
+    /// failed back-off are kept in [`Solution::prior`], whichever point is returned. When no
+    /// back-off ends `Solved` and verified, a verified first point is returned as it is, else
     /// [`Problem::solve_certified`]'s re-centring follows.
     pub fn solve_backed_off(&self, objective_slack: f64) -> Result<Solution, LmiError> {
         let first = self.solve()?;
@@ -532,9 +532,8 @@ impl Problem {
         };
         // The second form solved beside the first (`set_concurrent_back_offs`): every solve is
         // deterministic and the forms are judged in the schedule's order below, so the answer
-        // is the one the forms give one after another.
-        // Not with a time limit (contention could change which form ends in time) nor with
-        // the solver's log (two logs would interleave).
+        // is the one the forms give one after another. Not with a time limit (contention could
+        // change which form ends in time) nor with the solver's log (two logs would interleave).
         let concurrent = self.concurrent_back_offs
             && self.back_offs.len() > 1
             && self.settings.time_limit.is_none()
@@ -553,9 +552,8 @@ impl Problem {
         let mut prior = vec![PriorSolve::of(first)];
         let mut tried = Vec::new();
         for (index, form) in self.back_offs.iter().enumerate() {
-            // a form solved ahead is used in its turn; its error too counts only then, as when
-            // the forms run one after another
-            // (a panic, too: it is raised only if its form's turn comes)
+            // a form solved ahead is used in its turn; its error or panic too counts only then,
+            // as when the forms run one after another
             let ready = match index {
                 0 => solved_first.take().map(Ok),
                 1 => ahead
