@@ -121,18 +121,49 @@ def controller(plant, d):
     return prob, lambda: float(t.value)
 
 
+def hinf_observer_problem(plant, obs, blocks, cons, margin, weight_gamma, weight_lambda):
+    """The §3c perturbation-variant LMIs shared by both structures, from P T M_j, P T Ī and P:
+    every plant vertex × observer rule, the disk region, minimise w_γ γ² + w_λ λ²."""
+    ptm, pti, P = blocks
+    a_nom, b_nom = [mat(a) for a in plant["A"]], [mat(b) for b in plant["B"]]
+    bd = mat(plant["Bd"])
+    n, mm, nd, ne = a_nom[0].shape[0], b_nom[0].shape[1], bd.shape[1], ptm[0].shape[0]
+    g2, l2 = cp.Variable(), cp.Variable()
+    for v in plant["vertices"]:
+        va, vb = mat(v["A"]), mat(v["B"])
+        for j in range(len(a_nom)):
+            da, db = va - a_nom[j], vb - b_nom[j]
+            top = ptm[j] + ptm[j].T + np.eye(ne)
+            off = cp.hstack([pti @ da, pti @ db, pti @ bd])
+            low = cp.bmat(
+                [
+                    [-l2 * np.eye(n), np.zeros((n, mm)), np.zeros((n, nd))],
+                    [np.zeros((mm, n)), -l2 * np.eye(mm), np.zeros((mm, nd))],
+                    [np.zeros((nd, n)), np.zeros((nd, mm)), -g2 * np.eye(nd)],
+                ]
+            )
+            cons.append(neg_def(cp.bmat([[top, off], [off.T, low]]), margin))
+    disk = obs.get("disk")
+    if disk:
+        centre, radius = -disk[0], disk[1]
+        for j in range(len(a_nom)):
+            m = cp.bmat([[-radius * P, centre * P + ptm[j]], [(centre * P + ptm[j]).T, -radius * P]])
+            cons.append(neg_def(m, margin))
+    prob = cp.Problem(cp.Minimize(weight_gamma * g2 + weight_lambda * l2), cons)
+    return prob, lambda: (float(np.sqrt(g2.value)), float(np.sqrt(l2.value)))
+
+
 def observer(plant, obs, opts_margin=1e-7, weight_gamma=1.0, weight_lambda=1e-3):
     """§3c perturbation variant with the §3b output-injection structure (T, C̄ fixed)."""
-    a_nom, b_nom = [mat(a) for a in plant["A"]], [mat(b) for b in plant["B"]]
-    c, bd, df = mat(plant["C"]), mat(plant["Bd"]), mat(plant["Df"])
-    n, s, mm, nd = a_nom[0].shape[0], df.shape[1], b_nom[0].shape[1], bd.shape[1]
+    a_nom = [mat(a) for a in plant["A"]]
+    c, df = mat(plant["C"]), mat(plant["Df"])
+    n, s = a_nom[0].shape[0], df.shape[1]
     ne = n + s
     T = mat(obs["T"])
     ibar = np.vstack([np.eye(n), np.zeros((s, n))])
     cbar = np.hstack([c, df])
     P = cp.Variable((ne, ne), symmetric=True)
     Y = [cp.Variable((ne, c.shape[0])) for _ in a_nom]
-    g2, l2 = cp.Variable(), cp.Variable()
     cons = [P >> opts_margin * np.eye(ne)]
     ptm = []
     for j, a in enumerate(a_nom):
@@ -140,67 +171,23 @@ def observer(plant, obs, opts_margin=1e-7, weight_gamma=1.0, weight_lambda=1e-3)
         at[:n, :n] = a
         ptm.append(P @ T @ at - Y[j] @ cbar)
     pti = P @ T @ ibar
-    for v in plant["vertices"]:
-        va, vb = mat(v["A"]), mat(v["B"])
-        for j in range(len(a_nom)):
-            da, db = va - a_nom[j], vb - b_nom[j]
-            top = ptm[j] + ptm[j].T + np.eye(ne)
-            off = cp.hstack([pti @ da, pti @ db, pti @ bd])
-            low = cp.bmat(
-                [
-                    [-l2 * np.eye(n), np.zeros((n, mm)), np.zeros((n, nd))],
-                    [np.zeros((mm, n)), -l2 * np.eye(mm), np.zeros((mm, nd))],
-                    [np.zeros((nd, n)), np.zeros((nd, mm)), -g2 * np.eye(nd)],
-                ]
-            )
-            cons.append(neg_def(cp.bmat([[top, off], [off.T, low]]), opts_margin))
-    disk = obs.get("disk")
-    if disk:
-        centre, radius = -disk[0], disk[1]
-        for j in range(len(a_nom)):
-            m = cp.bmat([[-radius * P, centre * P + ptm[j]], [(centre * P + ptm[j]).T, -radius * P]])
-            cons.append(neg_def(m, opts_margin))
-    prob = cp.Problem(cp.Minimize(weight_gamma * g2 + weight_lambda * l2), cons)
-    return prob, lambda: (float(np.sqrt(g2.value)), float(np.sqrt(l2.value)))
+    return hinf_observer_problem(plant, obs, (ptm, pti, P), cons, opts_margin, weight_gamma, weight_lambda)
 
 
 def paper_observer(plant, obs, opts_margin=1e-7, weight_gamma=1.0, weight_lambda=1e-3):
     """§3c perturbation variant with the §3a paper structure (P = diag(P11, P12), N1, N2; s = p)."""
-    a_nom, b_nom = [mat(a) for a in plant["A"]], [mat(b) for b in plant["B"]]
-    c, bd = mat(plant["C"]), mat(plant["Bd"])
-    n, p, mm, nd = a_nom[0].shape[0], c.shape[0], b_nom[0].shape[1], bd.shape[1]
-    ne = n + p
+    a_nom = [mat(a) for a in plant["A"]]
+    c = mat(plant["C"])
+    n, p = a_nom[0].shape[0], c.shape[0]
     P11 = cp.Variable((n, n), symmetric=True)
     P12 = cp.Variable((p, p), symmetric=True)
     N1, N2 = cp.Variable((n, p)), cp.Variable((p, p))
-    g2, l2 = cp.Variable(), cp.Variable()
     cons = [P11 >> opts_margin * np.eye(n), P12 >> opts_margin * np.eye(p)]
     # P E⁻¹ S_j = [[P11 A_j + N1 C, N1], [−P12 C A_j − N2 C, −N2]], P T Ī = [P11; −P12 C]
     ptm = [cp.bmat([[P11 @ a + N1 @ c, N1], [-P12 @ (c @ a) - N2 @ c, -N2]]) for a in a_nom]
     pti = cp.vstack([P11, -P12 @ c])
     P = cp.bmat([[P11, np.zeros((n, p))], [np.zeros((p, n)), P12]])
-    for v in plant["vertices"]:
-        va, vb = mat(v["A"]), mat(v["B"])
-        for j in range(len(a_nom)):
-            da, db = va - a_nom[j], vb - b_nom[j]
-            top = ptm[j] + ptm[j].T + np.eye(ne)
-            off = cp.hstack([pti @ da, pti @ db, pti @ bd])
-            low = cp.bmat(
-                [
-                    [-l2 * np.eye(n), np.zeros((n, mm)), np.zeros((n, nd))],
-                    [np.zeros((mm, n)), -l2 * np.eye(mm), np.zeros((mm, nd))],
-                    [np.zeros((nd, n)), np.zeros((nd, mm)), -g2 * np.eye(nd)],
-                ]
-            )
-            cons.append(neg_def(cp.bmat([[top, off], [off.T, low]]), opts_margin))
-    disk = obs.get("disk")
-    if disk:
-        centre, radius = -disk[0], disk[1]
-        for j in range(len(a_nom)):
-            m = cp.bmat([[-radius * P, centre * P + ptm[j]], [(centre * P + ptm[j]).T, -radius * P]])
-            cons.append(neg_def(m, opts_margin))
-    prob = cp.Problem(cp.Minimize(weight_gamma * g2 + weight_lambda * l2), cons)
-    return prob, lambda: (float(np.sqrt(g2.value)), float(np.sqrt(l2.value)))
+    return hinf_observer_problem(plant, obs, (ptm, pti, P), cons, opts_margin, weight_gamma, weight_lambda)
 
 
 def main():
