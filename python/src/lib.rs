@@ -53,8 +53,8 @@ fn model(
     bd: Option<PyReadonlyArray2<'_, f64>>,
     cz: Option<PyReadonlyArray2<'_, f64>>,
     df: Option<PyReadonlyArray2<'_, f64>>,
-) -> PyResult<pipeline::model_file::ModelFile> {
-    pipeline::model_file::ModelFile::new(
+) -> PyResult<pipeline::matrices::model_file::ModelFile> {
+    pipeline::matrices::model_file::ModelFile::new(
         "arguments",
         matrices(&a),
         b.as_ref().map(matrices),
@@ -79,7 +79,7 @@ fn analyze(
 ) -> PyResult<String> {
     let m = model(a, b, c, bd, cz, None)?;
     let report = py
-        .detach(|| pipeline::analyze::analyze(&m))
+        .detach(|| pipeline::matrices::analyze::analyze(&m))
         .map_err(py_err)?;
     json(&report)
 }
@@ -102,14 +102,14 @@ fn synth_observer(
 ) -> PyResult<String> {
     let m = model(a, Some(b), Some(c), Some(bd), None, Some(df))?;
     let opts = synth::observer::ObserverOptions {
-        structure: pipeline::synth::parse_structure(structure).map_err(py_err)?,
-        variant: pipeline::synth::parse_variant(variant).map_err(py_err)?,
+        structure: pipeline::matrices::synth::parse_structure(structure).map_err(py_err)?,
+        variant: pipeline::matrices::synth::parse_variant(variant).map_err(py_err)?,
         disk,
         weight_lambda,
         ..Default::default()
     };
     let out = py
-        .detach(|| pipeline::synth::observer(&m, "arguments", &opts))
+        .detach(|| pipeline::matrices::synth::observer(&m, "arguments", &opts))
         .map_err(py_err)?;
     match &out.message {
         Some(msg) if !out.feasible => Err(DesignError::new_err(msg.clone())),
@@ -131,13 +131,13 @@ fn synth_controller(
 ) -> PyResult<String> {
     let m = model(a, Some(b), Some(c), None, None, None)?;
     let opts = synth::controller::ControllerOptions {
-        relaxation: pipeline::synth::parse_relaxation(relaxation).map_err(py_err)?,
+        relaxation: pipeline::matrices::synth::parse_relaxation(relaxation).map_err(py_err)?,
         decay,
         max_decay,
         ..Default::default()
     };
     let out = py
-        .detach(|| pipeline::synth::controller(&m, "arguments", &opts))
+        .detach(|| pipeline::matrices::synth::controller(&m, "arguments", &opts))
         .map_err(py_err)?;
     match &out.message {
         Some(msg) if !out.feasible => Err(DesignError::new_err(msg.clone())),
@@ -219,13 +219,10 @@ fn verified(cert: synth::certificate::Certificate) -> PyResult<String> {
 #[pyfunction]
 fn design_case(py: Python<'_>, case: &str) -> PyResult<String> {
     let case = load_case(case)?;
-    let design = py
-        .detach(|| match case.ts {
-            Some(_) => pipeline::ts_case::run_ts_design(&case).map(|o| o.design),
-            None => pipeline::design::run_design(&case).map(|o| o.design),
-        })
+    let designed = py
+        .detach(|| pipeline::law::design_case(&case))
         .map_err(py_err)?;
-    json(&design)
+    json(&designed.design)
 }
 
 /// `tsftc run CASE [--out DIR] [--force]`: summary.json's text; the report is written only when
@@ -243,13 +240,6 @@ fn run_case(py: Python<'_>, case: &str, out: Option<PathBuf>, force: bool) -> Py
         report::check_ownership(dir, overwrite).map_err(|e| py_err(pipeline::Error::Output(e)))?;
     }
     py.detach(|| -> Result<_, pipeline::Error> {
-        if case.ts.is_some() {
-            let r = pipeline::ts_case::run(&case, &pipeline::Silent)?;
-            if let Some(dir) = &out {
-                pipeline::output::write_ts_run(dir, overwrite, &r)?;
-            }
-            return pipeline::output::to_json(&r.summary);
-        }
         let r = pipeline::run::run(&case, &pipeline::Silent)?;
         if let Some(dir) = &out {
             pipeline::output::write_run(dir, overwrite, &r)?;
@@ -274,57 +264,13 @@ fn simulate<'py>(
 ) -> PyResult<(String, Vec<PyTrace<'py>>)> {
     let case = load_case(case)?;
     let stored = design_json.map(|t| design_from("design", t)).transpose()?;
-    if case.ts.is_some() {
-        let outcome = py
-            .detach(|| -> Result<_, pipeline::Error> {
-                let front = pipeline::ts_case::front_end(&case)?;
-                let (design, mismatch) = match stored {
-                    Some(d) => {
-                        let mismatch = pipeline::ts_case::stored_design_for(
-                            &case,
-                            &front,
-                            &d,
-                            "design",
-                            plant_differs,
-                        )?;
-                        (d, mismatch)
-                    }
-                    None => (pipeline::ts_case::run_ts_design(&case)?.design, None),
-                };
-                let mut outcome = pipeline::ts_case::simulate_ts(&case, &design, &front)?;
-                outcome.design_mismatch = mismatch;
-                Ok(outcome)
-            })
-            .map_err(py_err)?;
-        let metrics = json(&pipeline::ts_case::metrics_file(&case, &outcome))?;
-        return Ok((metrics, py_traces(py, &outcome.traces)?));
-    }
     let outcome = py
         .detach(|| -> Result<_, pipeline::Error> {
-            let (fit, design, mismatch) = match stored {
-                Some(d) => {
-                    let fit = pipeline::fit::run_fit(&case)?;
-                    let mismatch = pipeline::simulate::design_mismatch(&d, &fit)?;
-                    if let (Some(what), false) = (&mismatch, plant_differs) {
-                        return Err(pipeline::Error::Input(format!(
-                            "design: made for another plant than case '{}': {what}; pass plant_differs=True if that is the point",
-                            case.name
-                        )));
-                    }
-                    (fit, d, mismatch)
-                }
-                None => {
-                    let o = pipeline::design::run_design(&case)?;
-                    (o.fit, o.design, None)
-                }
+            let (designed, mismatch) = match stored {
+                Some(d) => pipeline::law::with_stored_design(&case, d, "design", plant_differs)?,
+                None => (pipeline::law::design_case(&case)?, None),
             };
-            let mut outcome = pipeline::simulate::run_all(
-                &case,
-                &design,
-                &fit.vehicle,
-                &fit.ts.fitted,
-                &case.scenario(),
-            )?;
+            let mut outcome = pipeline::simulate::simulate(&case, &designed)?;
             outcome.set_design_mismatch(mismatch);
             Ok(outcome)
         })
@@ -363,41 +309,15 @@ fn campaign(
     threads: usize,
 ) -> PyResult<String> {
     let case = load_case(case)?;
-    if case.ts.is_some() {
-        let c = py
-            .detach(|| -> Result<_, pipeline::Error> {
-                let d = pipeline::ts_case::run_ts_design(&case)?;
-                pipeline::ts_case::run_ts_campaign(
-                    &case,
-                    &d.design,
-                    &d.front,
-                    runs,
-                    seed,
-                    (0, 1),
-                    threads,
-                    &pipeline::Silent,
-                )
-            })
-            .map_err(py_err)?;
-        return json(&serde_json::json!({
-            "summary": {
-                "case": c.case,
-                "runs": c.records.len(),
-                "seed": c.settings.seed,
-                "pass_rate": c.pass_rate,
-                "seconds": c.seconds,
-            },
-            "campaign": c,
-        }));
-    }
-    let runs = runs.unwrap_or(case.campaign.runs);
-    let seed = seed.unwrap_or(case.campaign.seed);
     let c = py
-        .detach(|| {
-            pipeline::campaign::run_case_campaign(
+        .detach(|| -> Result<_, pipeline::Error> {
+            let designed = pipeline::law::design_case(&case)?;
+            let plan = pipeline::campaign::plan(&case, &designed.plant);
+            pipeline::campaign::run_campaign(
                 &case,
-                runs,
-                seed,
+                &designed,
+                runs.unwrap_or(plan.runs),
+                seed.unwrap_or(plan.seed),
                 (0, 1),
                 threads,
                 &pipeline::Silent,

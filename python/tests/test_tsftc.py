@@ -326,7 +326,10 @@ def test_a_ts_case_simulates_and_runs_its_campaign_from_python(tmp_path):
     c = tsftc.campaign("pendulum-sector", runs=5, seed=2, threads=1)
     records = c["campaign"]["records"]
     assert [r["index"] for r in records] == list(range(5))
-    assert c["summary"]["pass_rate"] == c["campaign"]["pass_rate"]
+    # the same summary as the vehicle's campaign: a pass rate per loop, from the records
+    for loop in ["ftc_faults", "ftc_faultfree", "noftc_faults", "open_loop"]:
+        passed = sum(r["loops"][loop]["pass"] for r in records) / len(records)
+        assert c["summary"]["pass_rate"][loop] == passed
     exe = cli_binary()
     if exe is None:
         pytest.skip("no tsftc binary built in this checkout (cargo build --release -p tsftc)")
@@ -340,5 +343,5 @@ def test_a_ts_case_simulates_and_runs_its_campaign_from_python(tmp_path):
 def test_run_case_of_a_ts_case_writes_its_report(tmp_path):
     out = tmp_path / "tank"
     s = tsftc.run_case("three-tank", out=str(out))
-    assert s["case"] == "three-tank" and s["verified"] is True
+    assert s["case"] == "three-tank" and s["certificate"]["verified"] is True
     assert (out / "report.html").exists() and (out / "design.json").exists()

@@ -5,7 +5,7 @@
 //! Run with `cargo run -p pipeline --example design_from_rust`.
 
 use pipeline::case::Case;
-use pipeline::{design, simulate};
+use pipeline::{design, law, simulate};
 
 fn main() -> Result<(), pipeline::Error> {
     // Start from an embedded case and change it in code; `validated` checks it as a case file
@@ -16,9 +16,9 @@ fn main() -> Result<(), pipeline::Error> {
     case.vehicle.speed = 22.0;
     let case = case.validated("design_from_rust")?;
 
-    // Fit → observer → controller → certificates.
-    let outcome = design::run_design(&case)?;
-    let d = &outcome.design;
+    // The plant's front end (the tyre fit) → observer → controller → certificates.
+    let designed = law::design_case(&case)?;
+    let d = &designed.design;
     println!(
         "observer γ = {:.4}; gains {:?}; FTC certificate η = {:.4} ({})",
         d.observer.gamma,
@@ -40,13 +40,7 @@ fn main() -> Result<(), pipeline::Error> {
     assert_eq!(again.verified, d.certificate.ftc.verified);
 
     // The case's scenario on the nonlinear vehicle: FTC / no FTC, with / without faults, u = 0.
-    let sim = simulate::run_all(
-        &case,
-        d,
-        &outcome.fit.vehicle,
-        &outcome.fit.ts.fitted,
-        &case.scenario(),
-    )?;
+    let sim = simulate::simulate(&case, &designed)?;
     for (run, summary) in &sim.runs {
         if let Some(dev) = summary.metrics.get("dev_beta") {
             println!("{run:<16} max |β − β_faultfree| = {:.3e} rad", dev.max);

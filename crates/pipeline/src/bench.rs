@@ -1,11 +1,12 @@
 //! `tsftc bench`: medians of every stage on the embedded vehicle case, in one process.
 
 use crate::case::Case;
-use crate::fit::run_fit;
+use crate::plant::vehicle::fit::run_fit;
 use crate::Error;
 use serde::Serialize;
-use sim::run::{simulate, trace_columns, Integrator, LoopSetup};
+use sim::run::{simulate, Integrator, LoopSetup};
 use sim::runtime::{Law, ObserverController};
+use sim::trace::trace_columns;
 use std::time::Instant;
 use synth::certificate::LoopData;
 use synth::controller::design_controller_robust;
@@ -185,14 +186,9 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
         .scenario()
         .compile(ts.n(), ts.m(), ts.nd(), ts.s())
         .map_err(|e| Error::Failed(e.to_string()))?;
-    let columns = trace_columns(
-        &["beta (rad)", "r (rad/s)"],
-        ts.s(),
-        ts.m(),
-        ts.nd(),
-        ts.r(),
-    );
-    let plant_nl = crate::simulate::VehiclePlant(&fit.vehicle);
+    let vehicle = crate::plant::vehicle::Vehicle { fit: fit.clone() };
+    let columns = trace_columns(&vehicle.signals(&case), ts.r());
+    let plant_nl = crate::plant::vehicle::VehicleDynamics(&fit.vehicle);
     // One 20 s run with dense (1 kHz) traces, timed including the trace; `repeats` for a median.
     let time_simulation = |integrator: Integrator, repeats: usize| {
         let (mut times, mut rhs) = (Vec::new(), 0);
@@ -238,19 +234,18 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
         51,
     )?;
     let (campaign_s, records) = if campaign_runs > 0 {
-        let design = crate::design::run_design(&case)?;
+        let designed = crate::law::design_case(&case)?;
         let t0 = Instant::now();
-        let shard = crate::campaign::run_campaign(
+        let c = crate::campaign::run_campaign(
             &case,
-            &design.design,
-            &design.fit.vehicle,
-            &design.fit.ts.fitted,
+            &designed,
             campaign_runs,
             case.campaign.seed,
             (0, 1),
+            0,
             &crate::Silent,
         )?;
-        (t0.elapsed().as_secs_f64(), shard.records)
+        (t0.elapsed().as_secs_f64(), c.result.records)
     } else {
         (f64::NAN, Vec::new())
     };
@@ -265,7 +260,7 @@ pub fn run(campaign_runs: usize) -> Result<BenchReport, Error> {
     let afs = Case::load(Some("vehicle-afs"))?;
     let mut runs = Vec::new();
     for _ in 0..3 {
-        runs.push(crate::design::run_design(&afs)?.design);
+        runs.push(crate::law::design_case(&afs)?.design);
     }
     let med = |f: &dyn Fn(&crate::design::DesignFile) -> f64| median(runs.iter().map(f).collect());
     let last = runs.last().expect("three designs ran");

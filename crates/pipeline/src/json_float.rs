@@ -83,6 +83,15 @@ pub mod map {
     }
 }
 
+/// Pretty JSON of any record the pipeline writes or prints.
+///
+/// # Errors
+/// [`crate::Error::Failed`] when serialisation fails (a non-string map key, say).
+pub fn to_json<T: Serialize>(v: &T) -> Result<String, crate::Error> {
+    serde_json::to_string_pretty(v)
+        .map_err(|e| crate::Error::Failed(format!("cannot serialise the result: {e}")))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,42 +1,39 @@
-//! The tsftc pipeline as a library: **case → fit → design → verify → simulate → campaign →
-//! report content**, for the command line, for Rust programs that embed tsftc, and for the
-//! Python package. Nothing here prints or exits; files are written only by [`output`].
+//! The tsftc pipeline as a library: **case → plant front end → design → law → simulate →
+//! campaign / replay → report**, one flow for every plant and law, for the command line, for
+//! Rust programs that embed tsftc, and for the Python package. Nothing here prints or exits;
+//! files are written only by [`output`].
 //!
-//! Modules in data-flow order; each uses only the ones before it:
-//! [`json_float`] (infinities in result files read back) → [`case`] (the case file and its sections) → [`label`] (names for people) → [`model_file`] (raw matrices) → [`analyze`] →
-//! [`synth`] (synthesis on raw matrices) → [`fit`] (tyre fit, T–S model) → [`design`]
-//! (observer, controller, certificates; `verify`) → [`simulate`] → [`campaign`] → [`esc`] (the
-//! ESC cluster's bank in the loop) → [`run`] (the whole pipeline and the report's content) →
-//! [`ts_case`] (a T–S model of one's own, `[ts]`: its front end, simulation, campaign and report,
-//! on the shared design stages) → [`output`] (files) → [`mod@bench`] → [`sweep`]
-//! (feasibility-region maps over a model template).
+//! Two seams hold what differs between cases (docs/ARCHITECTURE.md): the plant ([`plant`]: the
+//! vehicle, a `[ts]` model) and the law ([`law`]: FTC, no FTC, u = 0, with one observer in the
+//! continuous loop or on the bank of observers in the sampled loop). Modules in data-flow order;
+//! each uses only the ones before it: [`json_float`] → [`case`] → [`label`] → [`matrices`] (raw
+//! matrices: analyse, synthesise, sweep) → [`design`] (the stages every plant shares, design.json,
+//! `verify`) → [`plant`] → [`law`] → [`simulate`] → [`campaign`] (and replay) → [`report`] (the
+//! report's content) → [`run`] (every stage) → [`output`] (files) → [`mod@bench`].
 //!
 //! ```
 //! let case = pipeline::case::Case::load(Some("vehicle-paper"))?;
-//! let outcome = pipeline::design::run_design(&case)?;
-//! assert!(outcome.design.certificate.verified);
+//! let designed = pipeline::law::design_case(&case)?;
+//! assert!(designed.design.certificate.verified);
 //! # Ok::<(), pipeline::Error>(())
 //! ```
 
 #![warn(missing_docs, clippy::missing_errors_doc)]
 
-pub mod analyze;
 pub mod bench;
 pub mod campaign;
 pub mod case;
 pub mod design;
 mod error;
-pub mod esc;
-pub mod fit;
 pub mod json_float;
 pub mod label;
-pub mod model_file;
+pub mod law;
+pub mod matrices;
 pub mod output;
+pub mod plant;
+pub mod report;
 pub mod run;
 pub mod simulate;
-pub mod sweep;
-pub mod synth;
-pub mod ts_case;
 
 pub use error::Error;
 

@@ -3,7 +3,8 @@
 
 use pipeline::case::simulation::PlantChoice;
 use pipeline::case::Case;
-use pipeline::design::run_design;
+use pipeline::law::{design_case, Designed};
+use pipeline::plant::{Physics, Plant};
 use sim::run::Scenario;
 use sim::signal::Signal;
 
@@ -51,7 +52,7 @@ fn scaled(s: &Scenario, k: f64) -> Scenario {
 #[test]
 fn the_range_design_has_authority_and_a_verified_budget() {
     let case = Case::load(Some("vehicle-afs")).unwrap();
-    let out = run_design(&case).unwrap();
+    let out = design_case(&case).unwrap();
     let d = &out.design;
     assert!(
         d.certificate.verified,
@@ -79,22 +80,29 @@ fn a_run_inside_the_budget_keeps_every_certified_bound() {
     // the ellipsoid, hence within |u| ≤ u_max, |β| ≤ β_max and the front-slip bound. On the
     // nonlinear car the fit residual is not covered; we check it too, at the range's corners.
     let base = Case::load(Some("vehicle-afs")).unwrap();
-    let out = run_design(&base).unwrap();
+    let out = design_case(&base).unwrap();
     let b = out.design.certified_budget.clone().unwrap();
     let perf = base.performance.clone().unwrap();
     let inside = scaled(&base.scenario(), 0.999 * b.scale_of_nominal);
     assert!(b.contains_scenario(&inside));
     let check = |case: &Case, what: &str| {
-        let fit = pipeline::fit::run_fit(case).unwrap();
-        let sim =
-            pipeline::simulate::run_all(case, &out.design, &fit.vehicle, &fit.ts.fitted, &inside)
-                .unwrap();
+        // the base design on this case's plant, with the scenario inside the budget
+        let mut case = case.clone();
+        case.scenario = Some(inside.clone());
+        let designed = Designed {
+            plant: Plant::front_end(&case).unwrap(),
+            design: out.design.clone(),
+        };
+        let sim = pipeline::simulate::simulate(&case, &designed).unwrap();
         for run in ["ftc_faults", "ftc_faultfree"] {
             let r = &sim.runs[run];
+            let Physics::Vehicle(physics) = &r.physics else {
+                panic!("a vehicle run");
+            };
             assert!(
-                r.physics.max_beta <= perf.sideslip_max,
+                physics.max_beta <= perf.sideslip_max,
                 "{what}, {run}: max |β| = {}",
-                r.physics.max_beta
+                physics.max_beta
             );
             assert!(
                 r.metrics["u"].max <= perf.u_max,
@@ -102,10 +110,10 @@ fn a_run_inside_the_budget_keeps_every_certified_bound() {
                 r.metrics["u"].max
             );
             assert!(
-                r.physics.max_premise <= b.front_slip_rad * case.tyre.mu_peak / base.tyre.mu_peak
+                physics.max_premise <= b.front_slip_rad * case.tyre.mu_peak / base.tyre.mu_peak
                     || what != "T–S plant",
                 "{what}, {run}: max |α_f| = {}",
-                r.physics.max_premise
+                physics.max_premise
             );
         }
     };
@@ -124,7 +132,7 @@ fn a_run_inside_the_budget_keeps_every_certified_bound() {
 fn a_campaign_inside_the_budget_has_no_failure() {
     // every run's inputs within the budget (scale ≤ s*, shifts free), plants over the range
     let mut case = Case::load(Some("vehicle-afs")).unwrap();
-    let out = run_design(&case).unwrap();
+    let out = design_case(&case).unwrap();
     let s = out
         .design
         .certified_budget
@@ -137,17 +145,13 @@ fn a_campaign_inside_the_budget_has_no_failure() {
     section.disturbance_scale = u(0.0, 0.999 * s);
     case.campaign_section = Some(section);
     let case = case.validated("test").unwrap();
-    let c = pipeline::campaign::run_campaign(
-        &case,
-        &out.design,
-        &out.fit.vehicle,
-        &out.fit.ts.fitted,
-        24,
-        7,
-        (0, 1),
-        &pipeline::Silent,
-    )
-    .unwrap();
+    let out = Designed {
+        plant: Plant::front_end(&case).unwrap(),
+        design: out.design,
+    };
+    let c = pipeline::campaign::run_campaign(&case, &out, 24, 7, (0, 1), 0, &pipeline::Silent)
+        .unwrap()
+        .result;
     assert!(c.records.iter().all(|r| r.inside_budget == Some(true)));
     let counts = pipeline::campaign::budget_counts(&c);
     assert_eq!(counts["inside"]["runs"], 24);
@@ -185,7 +189,7 @@ fn bad_range_and_performance_sections_are_input_errors_naming_the_key() {
         ),
     ] {
         let e = match Case::parse("bad.toml", text) {
-            Ok(case) => run_design(&case).err().expect("the design must refuse it"),
+            Ok(case) => design_case(&case).err().expect("the design must refuse it"),
             Err(e) => e,
         };
         assert!(e.is_bad_input(), "{key}: {e}");

@@ -10,18 +10,8 @@ use pipeline::case::Case;
 #[test]
 fn a_run_counts_its_evaluations_and_each_noise_hold_costs_four_in_three_loops() {
     let case = Case::load(Some("vehicle-redundant")).unwrap();
-    let d = pipeline::design::run_design(&case).unwrap();
-    let run = |i: usize| {
-        campaign::run_one(
-            &case,
-            &d.design,
-            &d.fit.vehicle,
-            &d.fit.ts.fitted,
-            i,
-            case.campaign.seed,
-        )
-        .unwrap()
-    };
+    let d = pipeline::law::design_case(&case).unwrap();
+    let run = |i: usize| campaign::run_one(&case, &d, i, case.campaign.seed, true).unwrap();
     let find = |kind: FaultKind| -> (RunRecord, usize) {
         (0..200)
             .map(&run)
@@ -40,7 +30,7 @@ fn a_run_counts_its_evaluations_and_each_noise_hold_costs_four_in_three_loops() 
     );
     assert_eq!(bias.rhs_evaluations, bias_sum, "the record sums its loops");
     let param = |name: &str| {
-        let k = campaign::PARAM_NAMES
+        let k = pipeline::plant::vehicle::PARAM_NAMES
             .iter()
             .position(|&p| p == name)
             .unwrap();

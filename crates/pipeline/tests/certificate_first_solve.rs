@@ -14,7 +14,7 @@ fn a_kept_first_solve_is_the_whole_certificate_and_a_refused_one_is_counted() {
     let (mut kept, mut refused) = (0, 0);
     for name in ["pendulum-ts", "three-tank"] {
         let case = Case::load(Some(name)).unwrap();
-        let design = pipeline::ts_case::run_ts_design(&case).unwrap().design;
+        let design = pipeline::law::design_case(&case).unwrap().design;
         let data = design.closed_loop();
         for (law, cert) in [
             (Law::Ftc, &design.certificate.ftc),

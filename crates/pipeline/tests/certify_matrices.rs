@@ -3,7 +3,7 @@
 
 use nalgebra::DMatrix;
 use pipeline::design::certify_matrices;
-use pipeline::model_file::ModelFile;
+use pipeline::matrices::model_file::ModelFile;
 use synth::descriptor::Plant;
 use synth::observer::{design_observer, ObserverOptions, ObserverStructure};
 

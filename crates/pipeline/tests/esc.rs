@@ -7,10 +7,9 @@ use pipeline::case::Case;
 #[test]
 fn the_vehicle_bank_is_certified_blind_and_isolates_the_nominal_gyro_fault() {
     let case = Case::load(Some("vehicle-esc")).unwrap();
-    let section = case.bank.clone().expect("[bank]");
-    let outcome = pipeline::design::run_design(&case).unwrap();
+    let outcome = pipeline::law::design_case(&case).unwrap();
     assert!(outcome.design.certificate.verified);
-    let esc = pipeline::esc::design_esc(&case, &outcome.fit, &outcome.design, &section).unwrap();
+    let esc = outcome.design.bank.clone().expect("the design's bank");
     assert_eq!(esc.bank.hypotheses.len(), 4);
     for h in &esc.bank.hypotheses {
         let o = &h.observer;
@@ -60,13 +59,17 @@ fn the_vehicle_bank_is_certified_blind_and_isolates_the_nominal_gyro_fault() {
         esc.dwell.decay,
         esc.isolable_bias
     );
-    let (faulty, clean, traces) =
-        pipeline::esc::run_nominal(&case, &outcome.fit, &outcome.design, &esc).unwrap();
-    eprintln!("nominal with faults: {faulty:?}\nnominal fault-free: {clean:?}");
-    assert_eq!(traces.len(), 2);
+    let sim = pipeline::simulate::simulate(&case, &outcome).unwrap();
+    let diagnosis = sim.diagnosis.expect("the bank's diagnosis");
+    let (faulty, clean) = (&diagnosis["with_faults"], &diagnosis["fault_free"]);
+    eprintln!("nominal with faults: {faulty}\nnominal fault-free: {clean}");
+    // every loop of a bank case runs on the bank, in the sampled loop
+    assert_eq!(sim.traces.len(), 5);
+    assert!(sim.traces.iter().all(|(_, t)| t.col("decision").is_some()));
     // the nominal scenario: no false isolation, with or without its faults
-    assert!(!clean.false_isolation && !clean.false_alarm);
-    assert!(!faulty.false_isolation);
+    assert_eq!(clean["false_isolation"], false);
+    assert_eq!(clean["false_alarm"], false);
+    assert_eq!(faulty["false_isolation"], false);
 }
 
 #[test]
@@ -74,10 +77,13 @@ fn a_bank_campaign_reports_diagnosis_per_run_and_in_the_summary() {
     let mut case = Case::load(Some("vehicle-esc")).unwrap();
     // few calibration runs: this checks the bookkeeping, not the thresholds
     case.bank.as_mut().unwrap().calibration_runs = 4;
-    let c = pipeline::esc::run_campaign(&case, 12, 3, 0, &pipeline::Silent).unwrap();
+    let designed = pipeline::law::design_case(&case).unwrap();
+    let c = pipeline::campaign::run_campaign(&case, &designed, 12, 3, (0, 1), 0, &pipeline::Silent)
+        .unwrap()
+        .result;
     assert_eq!(c.records.len(), 12);
     for r in &c.records {
-        let d = &r.diagnosis;
+        let d = r.diagnosis.as_ref().expect("a bank run's diagnosis");
         match d.fault_sensor {
             None => {
                 // fault-free: no delays, no fault-run verdicts
@@ -93,7 +99,7 @@ fn a_bank_campaign_reports_diagnosis_per_run_and_in_the_summary() {
             }
         }
     }
-    let s = pipeline::esc::summary(&c);
+    let s = pipeline::campaign::summary(&c);
     for key in [
         "isolation_rate",
         "false_isolation_rate",
@@ -101,7 +107,7 @@ fn a_bank_campaign_reports_diagnosis_per_run_and_in_the_summary() {
     ] {
         assert!(s["diagnosis"].get(key).is_some(), "diagnosis.{key}");
     }
-    let csv = pipeline::esc::runs_csv(&c);
+    let csv = pipeline::campaign::runs_csv(&c);
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     for col in [
@@ -132,7 +138,7 @@ fn the_report_names_the_hypotheses_and_says_the_switched_loop_is_not_certified()
         "isolable_bias": [0.176, 0.176, 0.148],
         "accelerometer_scale_m_s": 20.0,
     });
-    let (paragraphs, scope) = pipeline::esc::report_paragraphs(&case, &diagnosis);
+    let (paragraphs, scope) = pipeline::law::bank::report::report_paragraphs(&case, &diagnosis);
     let text = paragraphs.join("\n");
     assert!(
         text.contains("no fault, gyro 1, gyro 2, accelerometer"),
@@ -176,8 +182,9 @@ fn the_vehicle_switched_vertex_model_is_the_runtime_loop() {
     use synth::bank::{design_bank, BankOptions, SwitchedLoop};
     let case = Case::load(Some("vehicle-esc")).unwrap();
     let section = case.bank.clone().unwrap();
-    let outcome = pipeline::design::run_design(&case).unwrap();
-    let (plant, _) = pipeline::esc::bank_plant(&case, &outcome.fit).unwrap();
+    let outcome = pipeline::law::design_case(&case).unwrap();
+    let vehicle = outcome.plant.as_vehicle().unwrap();
+    let (plant, _) = vehicle.cluster_plant(&case).unwrap();
     let hyps: Vec<Vec<usize>> = section
         .hypotheses
         .iter()
@@ -198,7 +205,7 @@ fn the_vehicle_switched_vertex_model_is_the_runtime_loop() {
         .iter()
         .map(|k| k * &outcome.design.plant.c)
         .collect();
-    let rules = &outcome.fit.ts.fitted.rules;
+    let rules = &vehicle.fit.ts.fitted.rules;
     // a premise where both rules weigh at least 0.2
     let mut w = vec![0.0; rules.rules()];
     let xi = (0..400)
@@ -211,7 +218,7 @@ fn the_vehicle_switched_vertex_model_is_the_runtime_loop() {
     rules.weights_into(xi, &mut w).unwrap();
     let wv = DVector::from_column_slice(&w);
     let pw = vec![&wv * wv.transpose(); bank.hypotheses.len()];
-    let (members, outs) = pipeline::esc::runtime_members(&bank).unwrap();
+    let (members, outs) = pipeline::law::bank::runtime_members(&bank).unwrap();
     let params = LogicParams {
         thresholds: vec![1e9; 4],
         slopes: Vec::new(),
@@ -299,7 +306,7 @@ fn the_report_says_which_modes_of_the_switched_loop_fail_or_that_it_is_certified
             },
         })
     };
-    let (_, scope) = pipeline::esc::report_paragraphs(&case, &base(false));
+    let (_, scope) = pipeline::law::bank::report::report_paragraphs(&case, &base(false));
     assert!(
         scope.contains("NOT certified over the operating range")
             && scope.contains("1 of 2 modes")
@@ -308,7 +315,7 @@ fn the_report_says_which_modes_of_the_switched_loop_fail_or_that_it_is_certified
             && scope.contains("nominal"),
         "{scope}"
     );
-    let (_, scope) = pipeline::esc::report_paragraphs(&case, &base(true));
+    let (_, scope) = pipeline::law::bank::report::report_paragraphs(&case, &base(true));
     assert!(
         scope.contains("is certified over the operating range") && scope.contains("μ = 2.500"),
         "{scope}"

@@ -3,16 +3,21 @@
 
 use pipeline::campaign::{ftc_fault_coupling, run_campaign, DECOUPLING_TOLERANCE};
 use pipeline::case::Case;
-use pipeline::simulate::{loop_authority, run_all, SPIN_BETA};
+use pipeline::design::loop_authority;
+use pipeline::law::LoopRun;
+use pipeline::plant::vehicle::SPIN_BETA;
+use pipeline::plant::Physics;
 
 #[test]
 fn lateral_acceleration_is_the_tyre_forces_over_the_mass_and_stays_below_mu_g() {
     let case = Case::load(Some("vehicle-paper")).unwrap();
-    let d = pipeline::design::run_design(&case).unwrap();
-    let v = &d.fit.vehicle;
-    let out = run_all(&case, &d.design, v, &d.fit.ts.fitted, &case.scenario()).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
+    let v = &d.plant.as_vehicle().unwrap().fit.vehicle;
+    let out = pipeline::simulate::simulate(&case, &d).unwrap();
     for (name, trace) in &out.traces {
-        let p = &out.runs[name].physics;
+        let Physics::Vehicle(p) = &out.runs[name].physics else {
+            panic!("a vehicle run");
+        };
         // the other route: (F_f + F_r)/m from the slip angles and the magic formula
         let (b, r) = (trace.column("beta (rad)"), trace.column("r (rad/s)"));
         let (dd, u) = (
@@ -47,38 +52,31 @@ fn the_ftc_law_is_decoupled_from_the_faults_and_the_data_agree() {
             pipeline::case::campaign::FaultKind::Bias,
             pipeline::case::campaign::FaultKind::Stuck,
         ];
-        let d = pipeline::design::run_design(&case).unwrap();
-        let ts = &d.fit.ts.fitted;
+        let d = pipeline::law::design_case(&case).unwrap();
+        let ts = &d.plant.as_vehicle().unwrap().fit.ts.fitted;
         let coupling = ftc_fault_coupling(&d.design, &ts.df);
         assert!(coupling <= DECOUPLING_TOLERANCE, "{name}: {coupling}");
         // the simulations: FTC with faults follows FTC without them (DP45 at rtol 1e-6), while
         // the law without FTC feels them
-        let c = run_campaign(
-            &case,
-            &d.design,
-            &d.fit.vehicle,
-            ts,
-            6,
-            2,
-            (0, 1),
-            &pipeline::Silent,
-        )
-        .unwrap();
-        let void = &c.settings.as_ref().unwrap().void_criteria;
+        let c = run_campaign(&case, &d, 6, 2, (0, 1), 0, &pipeline::Silent)
+            .unwrap()
+            .result;
+        let void = &c.settings.void_criteria;
         assert!(
             void.iter()
-                .any(|v| v.criterion == "max_dev_r" && v.law == "ftc"),
+                .any(|v| v.criterion == "max_dev_r" && v.law == "ftc_faults"),
             "{void:?}"
         );
         for r in &c.records {
-            assert!(
-                r.ftc.dev_r <= 1e-6,
-                "{name} run {}: {}",
-                r.index,
-                r.ftc.dev_r
-            );
+            let dev = r.metric(LoopRun::FTC_FAULTS, "dev_r");
+            assert!(dev <= 1e-6, "{name} run {}: {dev}", r.index);
         }
-        assert!(c.records.iter().any(|r| r.noftc.dev_r > 1e-3), "{name}");
+        assert!(
+            c.records
+                .iter()
+                .any(|r| r.metric(LoopRun::NOFTC_FAULTS, "dev_r") > 1e-3),
+            "{name}"
+        );
         // faults in another direction than D_f's do reach the law: the check can fail
         let other = nalgebra::DMatrix::from_fn(ts.df.nrows(), ts.df.ncols(), |i, j| {
             ts.df[(i, j)] + 0.5 * (i + j + 1) as f64
@@ -90,7 +88,7 @@ fn the_ftc_law_is_decoupled_from_the_faults_and_the_data_agree() {
 #[test]
 fn a_negligible_gain_is_called_the_open_loop() {
     let case = Case::load(None).unwrap();
-    let mut d = pipeline::design::run_design(&case).unwrap().design;
+    let mut d = pipeline::law::design_case(&case).unwrap().design;
     let a = loop_authority(&d);
     assert!(!a.negligible && a.ratio > 1e-3, "{a:?}");
     // ‖B K C‖ is linear in K: scaling the gains scales the ratio
@@ -105,7 +103,7 @@ fn a_negligible_gain_is_called_the_open_loop() {
         a.ratio,
         b.ratio
     );
-    assert!(pipeline::simulate::authority_line(&b).contains("the loop is the open loop"));
+    assert!(pipeline::design::authority_line(&b).contains("the loop is the open loop"));
 }
 
 #[test]

@@ -36,7 +36,7 @@ fn simplex(r: usize, g: usize) -> Vec<Vec<f64>> {
 fn a_measured_premise_observer_bounds_its_frozen_error_systems_and_is_less_conservative() {
     for name in ["pendulum-ts", "pendulum-sector", "three-tank"] {
         let case = Case::load(Some(name)).unwrap();
-        let d = pipeline::ts_case::run_ts_design(&case).unwrap().design;
+        let d = pipeline::law::design_case(&case).unwrap().design;
         assert!(d.measured_premise.is_some(), "{name} measures its premise");
         let o = &d.observer;
         let plant = &d.plant;

@@ -4,25 +4,24 @@
 
 use std::path::Path;
 
-/// Data-flow order; `error`, `json_float` (result files' numbers) and the crate root (`Error`, `Progress`, `Silent`) come first.
-const ORDER: [&str; 17] = [
+/// Data-flow order; `error`, `json_float` (result files' numbers) and the crate root (`Error`,
+/// `Progress`, `Silent`) come first. The two seams sit in the flow: `plant` after the shared
+/// design stages its front ends call, `law` after the plant it runs on.
+const ORDER: [&str; 14] = [
     "error",
     "json_float",
     "case",
     "label",
-    "model_file",
-    "analyze",
-    "synth",
-    "fit",
+    "matrices",
     "design",
+    "plant",
+    "law",
     "simulate",
     "campaign",
-    "esc",
+    "report",
     "run",
-    "ts_case",
     "output",
     "bench",
-    "sweep",
 ];
 
 /// Crate-root items every module may use.

@@ -19,7 +19,7 @@ fn side_by_side_stages_give_the_answers_of_sequential_calls() {
     // two [ts] cases (no tyre fit, so the test is quick) with different observer structures
     for name in ["pendulum-ts", "three-tank"] {
         let case = Case::load(Some(name)).unwrap();
-        let design = pipeline::ts_case::run_ts_design(&case).unwrap().design;
+        let design = pipeline::law::design_case(&case).unwrap().design;
         // as `design_back_end` poses it: a measured premise keeps only the matched pairs
         let options = synth::observer::ObserverOptions {
             premise_measured: design.measured_premise.is_some(),

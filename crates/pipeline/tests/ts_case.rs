@@ -3,7 +3,8 @@
 //! is verified, and the law designed on the T–S model stabilises the nonlinear equations.
 
 use pipeline::case::Case;
-use pipeline::ts_case;
+mod common;
+use pipeline::plant::ts as ts_plant;
 
 fn pendulum_text() -> &'static str {
     pipeline::case::EMBEDDED_TS
@@ -153,17 +154,19 @@ fn bad_ts_sections_are_input_errors_naming_the_key() {
     assert!(e.contains("[ts] campaign.perturbation"), "{e}");
 }
 
-/// The vehicle's library entry points (fit, design, campaign, run all start with the fit) refuse
-/// a `[ts]` case: without the guard they designed the default car under the case's name.
+/// The vehicle's front end (the tyre fit every vehicle stage starts with) refuses a `[ts]` case:
+/// without the guard it designed the default car under the case's name. The one pipeline
+/// chooses the `[ts]` plant for it (`Plant::front_end`).
 #[test]
 fn the_vehicle_stages_refuse_a_ts_case_instead_of_designing_the_default_car() {
     let case = Case::load(Some("pendulum-ts")).unwrap();
+    assert!(pipeline::plant::Plant::front_end(&case)
+        .unwrap()
+        .as_ts()
+        .is_some());
     for e in [
-        pipeline::design::run_design(&case).err().unwrap(),
-        pipeline::run::run(&case, &pipeline::Silent).err().unwrap(),
-        pipeline::campaign::run_case_campaign(&case, 2, 1, (0, 1), 1, &pipeline::Silent)
-            .err()
-            .unwrap(),
+        pipeline::plant::vehicle::fit::run_fit(&case).err().unwrap(),
+        pipeline::plant::vehicle::front_end(&case).err().unwrap(),
     ] {
         assert!(e.is_bad_input(), "{e}");
         assert!(e.to_string().contains("nothing to fit"), "{e}");
@@ -182,8 +185,8 @@ fn a_model_json_given_as_a_case_says_what_it_is() {
 #[test]
 fn a_scenario_that_does_not_fit_the_model_is_an_input_error() {
     let case = Case::parse("c.toml", &edited("x0 = [0.5, 0.0]", "x0 = [0.5, 0.0, 0.1]")).unwrap();
-    let d = ts_case::run_ts_design(&case).unwrap();
-    let e = ts_case::simulate_ts(&case, &d.design, &d.front)
+    let d = pipeline::law::design_case(&case).unwrap();
+    let e = pipeline::simulate::simulate(&case, &d)
         .err()
         .expect("x0 of 3 values for 2 states");
     assert!(
@@ -203,7 +206,7 @@ fn theta_ddot(theta: f64, omega: f64, u: f64) -> f64 {
 #[test]
 fn the_pendulum_matrices_follow_from_its_equations() {
     let case = Case::load(Some("pendulum-ts")).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
+    let front = ts_plant::front_end(&case).unwrap();
     let m = &front.model;
     // Rule 1 is the linearisation at the upright position: central differences of θ̈
     let h = 1e-6;
@@ -251,7 +254,7 @@ fn the_pendulum_matrices_follow_from_its_equations() {
 #[test]
 fn the_pendulum_design_is_verified_and_its_law_holds_the_nonlinear_pendulum() {
     let case = Case::load(Some("pendulum-ts")).unwrap();
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     assert!(
         d.design.certificate.verified,
         "{}",
@@ -270,7 +273,7 @@ fn the_pendulum_design_is_verified_and_its_law_holds_the_nonlinear_pendulum() {
     // rest the pendulum returns upright. This checks the T–S model against the equations it
     // stands for, independently of the simulator.
     let k = &d.design.controller.k;
-    let rules = &d.front.model.rules;
+    let rules = &d.plant.as_ts().unwrap().model.rules;
     let law = |x: [f64; 2]| {
         let mu = rules.weights(x[0].abs()).unwrap();
         (0..k.len())
@@ -303,9 +306,9 @@ fn the_published_pdc_conditions_of_the_pendulum_are_feasible() {
     // C = I (state feedback) and the Tuan relaxation of the same double sum finds a verified
     // answer.
     let case = Case::load(Some("pendulum-ts")).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
+    let front = ts_plant::front_end(&case).unwrap();
     let m = &front.model;
-    let model = pipeline::model_file::ModelFile {
+    let model = pipeline::matrices::model_file::ModelFile {
         a: m.a.clone(),
         b: Some(m.b.clone()),
         c: Some(nalgebra::DMatrix::identity(2, 2)),
@@ -315,11 +318,11 @@ fn the_published_pdc_conditions_of_the_pendulum_are_feasible() {
     };
     for relaxation in ["tuan", "all-pairs"] {
         let opts = synth::controller::ControllerOptions {
-            relaxation: pipeline::synth::parse_relaxation(relaxation).unwrap(),
+            relaxation: pipeline::matrices::synth::parse_relaxation(relaxation).unwrap(),
             decay: 0.0,
             ..Default::default()
         };
-        let out = pipeline::synth::controller(&model, "pendulum", &opts).unwrap();
+        let out = pipeline::matrices::synth::controller(&model, "pendulum", &opts).unwrap();
         assert!(out.feasible, "{relaxation}: {:?}", out.message);
         // every rule's closed loop A_i + B_i K_i is Hurwitz
         for (ai, (bi, ki)) in m.a.iter().zip(m.b.iter().zip(&out.k)) {
@@ -336,7 +339,7 @@ fn the_pendulum_equations_plant_is_the_equation_of_the_test() {
     // the plant compiled from [ts.equations] evaluates the same θ̈ as the equation written here
     use sim::run::Plant;
     let case = Case::load(Some("pendulum-ts")).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
+    let front = ts_plant::front_end(&case).unwrap();
     let eq = front.equations.as_ref().expect("the case has equations");
     let mut dx = [0.0; 2];
     for (theta, omega, u, d) in [
@@ -354,24 +357,24 @@ fn the_pendulum_equations_plant_is_the_equation_of_the_test() {
         );
     }
     // the report's statement of how far the T–S model is from the equations
-    let m = ts_case::equation_mismatch(&front).unwrap();
+    let m = ts_plant::report::equation_mismatch(&front).unwrap();
     assert!(m.contains("max |ẋ_eq − ẋ_TS|"), "{m}");
 }
 
 #[test]
 fn the_pendulum_runs_end_to_end_on_its_equations() {
     let case = Case::load(Some("pendulum-ts")).unwrap();
-    let d = ts_case::run_ts_design(&case).unwrap();
-    let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
-    let ftc = &sim.runs["ftc_faults"];
-    let noftc = &sim.runs["noftc_faults"];
+    let d = pipeline::law::design_case(&case).unwrap();
+    let sim = pipeline::simulate::simulate(&case, &d).unwrap();
+    let ftc = common::ts_run(&sim, "ftc_faults");
+    let noftc = common::ts_run(&sim, "noftc_faults");
     // FTC with the gyro fault returns upright and stays in the validity domain; the fault-free
     // FTC run is the same to integration accuracy (the FTC law is decoupled from the fault)
     assert!(
         !ftc.leaves_domain && ftc.final_abs_state[0] < 1e-3,
         "{ftc:?}"
     );
-    let free = &sim.runs["ftc_faultfree"];
+    let free = common::ts_run(&sim, "ftc_faultfree");
     assert!((ftc.final_abs_state[0] - free.final_abs_state[0]).abs() < 1e-6);
     // without FTC the biased gyro leaves an offset in θ (u = K y reads the bias)
     assert!(
@@ -379,7 +382,7 @@ fn the_pendulum_runs_end_to_end_on_its_equations() {
         "{noftc:?}"
     );
     // the open loop falls and leaves the domain
-    assert!(sim.runs["open_loop"].leaves_domain);
+    assert!(common::ts_run(&sim, "open_loop").leaves_domain);
     // the trace columns carry the case's names and units
     let cols = &sim.traces[0].1.columns;
     for c in [
@@ -428,10 +431,10 @@ fn the_sector_pendulum_model_is_derived_exact_and_proven() {
     let phi = *s.membership_rate_bound.as_ref().unwrap();
     assert!(phi >= exact && phi < 1.05 * exact, "{phi} vs {exact}");
     // the design is verified and its runs on the nonlinear equations hold
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     assert!(d.design.certificate.verified);
-    let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
-    let ftc = &sim.runs["ftc_faults"];
+    let sim = pipeline::simulate::simulate(&case, &d).unwrap();
+    let ftc = common::ts_run(&sim, "ftc_faults");
     assert!(
         !ftc.leaves_domain && ftc.final_abs_state[0] < 1e-2,
         "{ftc:?}"
@@ -513,12 +516,12 @@ fn a_run_leaving_the_sector_region_in_any_state_is_flagged() {
     let section = case.ts.as_ref().unwrap();
     // the region is |φ| ≤ π/2, |φ̇| ≤ 6: inside, then φ̇ beyond 6 while φ stays inside
     let inside = vec![vec![0.4, 0.1, -0.2], vec![0.0, 5.9, -5.9]];
-    assert!(!ts_case::leaves_region(section, &inside));
+    assert!(!ts_plant::leaves_region(section, &inside));
     let fast = vec![vec![0.4, 0.1, -0.2], vec![0.0, 6.1, -5.9]];
-    assert!(ts_case::leaves_region(section, &fast));
+    assert!(ts_plant::leaves_region(section, &fast));
     // a case without [ts.sector] has only its premise's domain
     let plain = Case::load(Some("pendulum-ts")).unwrap();
-    assert!(!ts_case::leaves_region(plain.ts.as_ref().unwrap(), &fast));
+    assert!(!ts_plant::leaves_region(plain.ts.as_ref().unwrap(), &fast));
 }
 
 // ----- three-tank: T–S rules by linearisation (METHOD.md §11b), Sim3Tanks' configuration -----
@@ -565,7 +568,7 @@ fn the_three_tank_case_is_the_benchmark_at_its_own_operating_point() {
     assert!(tanks(h, [qp, qp], 0.0).iter().all(|v| v.abs() < 1e-13));
     // the case's [ts.equations] (deviations) equal the benchmark's equations on the region
     let case = Case::load(Some("three-tank")).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
+    let front = ts_plant::front_end(&case).unwrap();
     let plant = front.equations.as_ref().unwrap();
     use sim::run::Plant as _;
     let mut worst = 0.0f64;
@@ -631,7 +634,7 @@ fn the_three_tank_case_is_the_benchmark_at_its_own_operating_point() {
 #[test]
 fn the_three_tank_design_is_verified_and_compensates_both_level_sensor_faults() {
     let case = Case::load(Some("three-tank")).unwrap();
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     assert!(
         d.design.certificate.verified,
         "{}",
@@ -640,11 +643,11 @@ fn the_three_tank_design_is_verified_and_compensates_both_level_sensor_faults() 
     // the fault-free level sensor of T2 observes every rule (the chain T2 → T3 → T1)
     assert_eq!(d.design.structure.fault_free_combinations.nrows(), 1);
     assert!(d.design.structure.rules.iter().all(|r| r.observable));
-    let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
+    let sim = pipeline::simulate::simulate(&case, &d).unwrap();
     let (ftc, free, noftc) = (
-        &sim.runs["ftc_faults"],
-        &sim.runs["ftc_faultfree"],
-        &sim.runs["noftc_faults"],
+        common::ts_run(&sim, "ftc_faults"),
+        common::ts_run(&sim, "ftc_faultfree"),
+        common::ts_run(&sim, "noftc_faults"),
     );
     // on the nonlinear equations: FTC with both sensor faults stays in the region and ends
     // where the fault-free run ends (the faults are estimated, not fed back)
@@ -737,7 +740,7 @@ impl tsmodel::PremiseMap for Frozen {
 fn a_measured_premise_certifies_the_pendulum_with_a_pole_disk() {
     let case = Case::load(Some("pendulum-ts")).unwrap();
     assert!(case.ts.as_ref().unwrap().premise.measured);
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     assert!(
         d.design.certificate.verified,
         "{}",
@@ -756,13 +759,13 @@ fn a_measured_premise_certifies_the_pendulum_with_a_pole_disk() {
     // without `measured` the same disk is not certifiable (the mismatched vertices)
     let mut estimated = case.clone();
     estimated.ts.as_mut().unwrap().premise.measured = false;
-    match ts_case::run_ts_design(&estimated) {
+    match pipeline::law::design_case(&estimated) {
         Ok(e) => assert!(!e.design.certificate.verified),
         Err(e) => assert!(!e.is_bad_input(), "{e}"),
     }
     // the runtime reads θ from the encoder: its weights are the plant's for any estimate and
     // any gyro fault
-    let m = &d.front.model;
+    let m = &d.plant.as_ts().unwrap().model;
     let mut rt = sim::runtime::ObserverController::new(
         &d.design.runtime_law(),
         &m.rules,
@@ -776,7 +779,7 @@ fn a_measured_premise_certifies_the_pendulum_with_a_pole_disk() {
         let x = [3.0 * s(1) - 1.5, 10.0 * s(2) - 5.0];
         let z = [50.0 * s(3) - 25.0, 50.0 * s(4) - 25.0, 50.0 * s(5) - 25.0];
         let y = [x[0], x[1] + 20.0 * s(6) - 10.0];
-        rt.evaluate(&d.front.premise, &z, &y, &[0.0], &mut zdot)
+        rt.evaluate(&d.plant.as_ts().unwrap().premise, &z, &y, &[0.0], &mut zdot)
             .unwrap();
         let want = m.rules.weights(x[0].abs()).unwrap();
         for (a, b) in rt.mu().iter().zip(&want) {
@@ -839,7 +842,7 @@ fn a_premise_that_is_not_measured_cannot_be_declared_measured() {
 #[test]
 fn a_measured_premise_reading_is_checked_where_it_is_used() {
     let case = Case::load(Some("three-tank")).unwrap();
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     let mp = d
         .design
         .measured_premise
@@ -869,7 +872,7 @@ fn a_measured_premise_reading_is_checked_where_it_is_used() {
         ),
     )
     .unwrap();
-    let e = ts_case::check_premise_reading(&d.design, other.ts.as_ref().unwrap()).unwrap_err();
+    let e = ts_plant::check_premise_reading(&d.design, other.ts.as_ref().unwrap()).unwrap_err();
     assert!(
         e.is_bad_input() && e.to_string().contains("does not cover"),
         "{e}"
@@ -877,12 +880,12 @@ fn a_measured_premise_reading_is_checked_where_it_is_used() {
     // and an estimated-premise design given to the measured case
     let mut estimated = d.design.clone();
     estimated.measured_premise = None;
-    let e = ts_case::check_premise_reading(&estimated, case.ts.as_ref().unwrap()).unwrap_err();
+    let e = ts_plant::check_premise_reading(&estimated, case.ts.as_ref().unwrap()).unwrap_err();
     assert!(
         e.to_string().contains("declares its premise measured"),
         "{e}"
     );
-    ts_case::check_premise_reading(&d.design, case.ts.as_ref().unwrap()).unwrap();
+    ts_plant::check_premise_reading(&d.design, case.ts.as_ref().unwrap()).unwrap();
 }
 
 /// The same pendulum from its equations alone (issue 18: "and the same plant from its
@@ -905,7 +908,7 @@ fn the_pendulum_from_its_equations_alone_designs_and_runs() {
             1,
         );
     let case = Case::parse("pendulum-eq.toml", &linearised).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
+    let front = ts_plant::front_end(&case).unwrap();
     let m = &front.model;
     assert!(
         (m.a[0][(1, 0)] - 17.294117647058826).abs() < 1e-9,
@@ -922,14 +925,14 @@ fn the_pendulum_from_its_equations_alone_designs_and_runs() {
     assert!((m.a[1][(1, 0)] - f88 / deg88).abs() < 1e-12, "{}", m.a[1]);
     let rel = (m.a[1][(1, 0)] - 9.360020694301822) / 9.360020694301822;
     assert!(rel > 0.0 && rel < 0.03, "{rel}");
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     assert!(
         d.design.certificate.verified,
         "{}",
         pipeline::design::summary(&d.design)
     );
-    let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
-    let ftc = &sim.runs["ftc_faults"];
+    let sim = pipeline::simulate::simulate(&case, &d).unwrap();
+    let ftc = common::ts_run(&sim, "ftc_faults");
     assert!(
         !ftc.leaves_domain && ftc.final_abs_state[0] < 1e-3,
         "{ftc:?}"

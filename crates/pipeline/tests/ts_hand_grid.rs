@@ -8,7 +8,8 @@
 //! refusals.
 
 use pipeline::case::Case;
-use pipeline::ts_case;
+mod common;
+use pipeline::plant::ts as ts_plant;
 use sim::run::Plant as _;
 
 const CASE: &str = include_str!("hand_grid.toml");
@@ -29,7 +30,7 @@ fn with_model(model: &str) -> String {
 #[test]
 fn the_hand_written_grid_equals_the_sector_construction_and_the_equations() {
     let case = Case::parse("hand_grid.toml", CASE).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
+    let front = ts_plant::front_end(&case).unwrap();
     assert_eq!(front.model.r(), 4);
     assert_eq!(front.section.grid.len(), 2);
 
@@ -45,7 +46,7 @@ u_max = 5.0
 "#,
     );
     let sector_case = Case::parse("sector twin", &sector).unwrap();
-    let twin = ts_case::front_end(&sector_case).unwrap();
+    let twin = ts_plant::front_end(&sector_case).unwrap();
     assert_eq!(twin.model.r(), 4);
     for c in 0..4 {
         let (a, b) = (&front.model.a[c], &twin.model.a[c]);
@@ -80,7 +81,7 @@ u_max = 5.0
         worst < 1e-12,
         "the hand-written grid misses the equations by {worst:e}"
     );
-    let words = ts_case::equation_mismatch(&front).unwrap();
+    let words = ts_plant::report::equation_mismatch(&front).unwrap();
     assert!(words.contains("2 premises' states on a grid"), "{words}");
 
     // the comparison has power: with rules 2 and 3 swapped (premise 2 taken as the fastest)
@@ -105,14 +106,14 @@ fn reading_a_grid_twice_changes_nothing_and_its_fingerprint_covers_every_premise
     let case = Case::parse("hand_grid.toml", CASE).unwrap();
     let again = case.clone().validated("again").unwrap();
     let (one, two) = (
-        ts_case::front_end(&case).unwrap(),
-        ts_case::front_end(&again).unwrap(),
+        ts_plant::front_end(&case).unwrap(),
+        ts_plant::front_end(&again).unwrap(),
     );
     assert_eq!(one.model.a, two.model.a);
     assert_eq!(one.section.grid, two.section.grid);
     assert_eq!(
-        ts_case::case_fingerprint(&case),
-        ts_case::case_fingerprint(&again)
+        pipeline::campaign::case_fingerprint(&case),
+        pipeline::campaign::case_fingerprint(&again)
     );
     // premise 2's domain (sector sets clamp, so [0, 2.5] is still covered) and a set's end are
     // part of the fingerprint
@@ -125,8 +126,8 @@ fn reading_a_grid_twice_changes_nothing_and_its_fingerprint_covers_every_premise
     ] {
         let other = Case::parse("edited", &edited).unwrap();
         assert_ne!(
-            ts_case::case_fingerprint(&case),
-            ts_case::case_fingerprint(&other)
+            pipeline::campaign::case_fingerprint(&case),
+            pipeline::campaign::case_fingerprint(&other)
         );
     }
 }
@@ -148,8 +149,8 @@ fn one_premise_in_the_list_is_the_premise_with_its_memberships() {
         &CASE[end..]
     );
     let (a, b) = (
-        ts_case::front_end(&Case::parse("listed", &listed).unwrap()).unwrap(),
-        ts_case::front_end(&Case::parse("single", &single).unwrap()).unwrap(),
+        ts_plant::front_end(&Case::parse("listed", &listed).unwrap()).unwrap(),
+        ts_plant::front_end(&Case::parse("single", &single).unwrap()).unwrap(),
     );
     assert_eq!(a.model.rules, b.model.rules);
     assert_eq!(a.section.premise, b.section.premise);
@@ -169,13 +170,13 @@ fn one_premise_in_the_list_is_the_premise_with_its_memberships() {
 #[test]
 fn the_hand_written_grid_is_designed_verified_simulated_and_flagged_outside_its_domains() {
     let case = Case::parse("hand_grid.toml", CASE).unwrap();
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     assert!(
         d.design.certificate.verified,
         "the FTC certificate is not verified"
     );
-    let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
-    let ftc = &sim.runs["ftc_faults"];
+    let sim = pipeline::simulate::simulate(&case, &d).unwrap();
+    let ftc = common::ts_run(&sim, "ftc_faults");
     assert!(!ftc.leaves_domain, "the FTC run leaves the domains");
     assert!(
         ftc.final_abs_state.iter().all(|v| *v < 0.05 * 0.5),
@@ -210,8 +211,14 @@ fn the_hand_written_grid_is_designed_verified_simulated_and_flagged_outside_its_
     let col = flagged.col("premise 2 true").unwrap();
     let width = flagged.columns.len();
     flagged.data[width * 3 + col] = 2.5;
-    assert!(!ts_case::leaves_domains(&d.front.section, trace));
-    assert!(ts_case::leaves_domains(&d.front.section, &flagged));
+    assert!(!ts_plant::leaves_domains(
+        &d.plant.as_ts().unwrap().section,
+        trace
+    ));
+    assert!(ts_plant::leaves_domains(
+        &d.plant.as_ts().unwrap().section,
+        &flagged
+    ));
 }
 
 #[test]

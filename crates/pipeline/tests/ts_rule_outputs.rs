@@ -5,7 +5,8 @@
 //! nonlinear equations must estimate the rate sensor's fault, and bad maps must be refused by key.
 
 use pipeline::case::Case;
-use pipeline::ts_case;
+mod common;
+use pipeline::plant::ts as ts_plant;
 use sim::run::Trace;
 use tsmodel::PremiseMap as _;
 
@@ -16,7 +17,7 @@ const TWO_OVER_PI: &str = "0.6366197723675814";
 #[test]
 fn the_per_rule_maps_read_the_sine_pickup_exactly_on_the_region() {
     let case = Case::parse("sine_pickup.toml", CASE).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
+    let front = ts_plant::front_end(&case).unwrap();
     let maps = front.rule_c.as_ref().expect("per-rule maps");
     assert_eq!(maps.len(), 2);
     // the model's C is their mean, the reference map
@@ -59,8 +60,8 @@ fn column(trace: &Trace, prefix: &str) -> Vec<f64> {
 #[test]
 fn the_design_is_verified_over_every_output_pair_and_the_runs_estimate_the_fault() {
     let case = Case::parse("sine_pickup.toml", CASE).unwrap();
-    let p = ts_case::pipeline(&case, &pipeline::Silent).unwrap();
-    let d = &p.design.design;
+    let p = pipeline::run::pipeline(&case, &pipeline::Silent).unwrap();
+    let d = &p.designed.design;
     assert!(d.plant.outputs.is_some() && d.observer.rule_outputs.is_some());
     for cert in [&d.certificate.ftc, &d.certificate.no_ftc] {
         assert!(cert.verified, "{:?}", cert.lmi);
@@ -97,7 +98,7 @@ fn the_design_is_verified_over_every_output_pair_and_the_runs_estimate_the_fault
     }
     let last = *phi.last().unwrap();
     assert!(last.abs() < 0.05, "φ(T) = {last}");
-    assert!(!p.sim.runs["ftc_faults"].leaves_domain);
+    assert!(!common::ts_run(&p.sim, "ftc_faults").leaves_domain);
 }
 
 #[test]
@@ -139,7 +140,7 @@ fn bad_per_rule_maps_are_refused_by_key() {
     for (line, expected) in lists {
         let text = CASE.replace(original, &line);
         let e = Case::parse("bad.toml", &text)
-            .and_then(|case| ts_case::front_end(&case).map(|_| ()))
+            .and_then(|case| ts_plant::front_end(&case).map(|_| ()))
             .unwrap_err();
         assert!(e.to_string().contains(expected), "{line}: {e}");
         assert!(e.is_bad_input(), "{line}: bad input (exit 2)");
@@ -150,7 +151,7 @@ fn bad_per_rule_maps_are_refused_by_key() {
         r#"premise = { name = "z", expr = "sinc(phi)", measured = true }"#,
     );
     let case = Case::parse("measured.toml", &measured).unwrap();
-    let e = ts_case::run_ts_design(&case).err().expect("refused");
+    let e = pipeline::law::design_case(&case).err().expect("refused");
     assert!(
         e.to_string().contains("premise.measured") && e.to_string().contains("one matrix per rule"),
         "{e}"
@@ -182,7 +183,7 @@ fn per_rule_maps_for_more_rules_than_the_certificate_can_hold_are_refused() {
         sets.join(", ")
     );
     let e = Case::parse("six.toml", &text)
-        .and_then(|case| ts_case::front_end(&case).map(|_| ()))
+        .and_then(|case| ts_plant::front_end(&case).map(|_| ()))
         .unwrap_err();
     assert!(
         e.to_string()
@@ -196,7 +197,7 @@ fn per_rule_maps_for_more_rules_than_the_certificate_can_hold_are_refused() {
         &format!("C = [{}]", repeat("[[1.0, 0.0], [0.0, 1.0]]")),
         "C = [[1.0, 0.0], [0.0, 1.0]]",
     );
-    ts_case::front_end(&Case::parse("six.toml", &common).unwrap()).unwrap();
+    ts_plant::front_end(&Case::parse("six.toml", &common).unwrap()).unwrap();
 }
 
 /// A premise map frozen at one value: the runtime's weights μ̂ stay fixed.
@@ -219,8 +220,8 @@ fn the_certified_loop_is_the_loop_of_the_runtime_and_the_sensors() {
     use sim::runtime::{Law as RtLaw, ObserverController};
     use synth::certificate::{closed_loop_vertices, Law};
     let case = Case::parse("sine_pickup.toml", CASE).unwrap();
-    let design = ts_case::run_ts_design(&case).unwrap();
-    let (front, d) = (&design.front, &design.design);
+    let design = pipeline::law::design_case(&case).unwrap();
+    let (front, d) = (design.plant.as_ts().unwrap(), &design.design);
     let pl = &d.plant;
     let (n, s) = (pl.n(), pl.s());
     let outputs = pl.outputs.as_ref().unwrap();
@@ -315,7 +316,7 @@ fn the_certified_loop_is_the_loop_of_the_runtime_and_the_sensors() {
 #[test]
 fn a_design_file_without_the_observers_maps_or_with_feedthrough_is_refused() {
     let case = Case::parse("sine_pickup.toml", CASE).unwrap();
-    let design = ts_case::run_ts_design(&case).unwrap().design;
+    let design = pipeline::law::design_case(&case).unwrap().design;
     let text = serde_json::to_string(&design).unwrap();
     let origin = std::path::Path::new("design.json");
     pipeline::design::parse_design(origin, &text).unwrap();

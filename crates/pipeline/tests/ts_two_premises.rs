@@ -7,12 +7,13 @@
 //! the design verified and the FTC law holding the nonlinear pendulum in the region.
 
 use pipeline::case::Case;
-use pipeline::ts_case;
+mod common;
+use pipeline::plant::ts as ts_plant;
 
 const CASE: &str = include_str!("two_premises.toml");
 
 /// The FTC run with faults.
-fn ftc_faults(sim: &ts_case::TsSimOutcome) -> &sim::run::Trace {
+fn ftc_faults(sim: &pipeline::simulate::SimOutcome) -> &sim::run::Trace {
     &sim.traces
         .iter()
         .find(|(n, _)| n == "ftc_faults")
@@ -23,7 +24,7 @@ fn ftc_faults(sim: &ts_case::TsSimOutcome) -> &sim::run::Trace {
 #[test]
 fn two_premises_give_four_corner_rules_designed_verified_and_simulated() {
     let case = Case::parse("two_premises.toml", CASE).unwrap();
-    let front = ts_case::front_end(&case).unwrap();
+    let front = ts_plant::front_end(&case).unwrap();
     assert_eq!(front.model.r(), 4);
     let sector = front.section.sector_summary.as_ref().unwrap();
     let [(n1, z1), (n2, z2)] = [&sector.premises[0], &sector.premises[1]];
@@ -53,12 +54,12 @@ fn two_premises_give_four_corner_rules_designed_verified_and_simulated() {
         );
     }
 
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     assert!(
         d.design.certificate.verified,
         "the FTC certificate is not verified"
     );
-    let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
+    let sim = pipeline::simulate::simulate(&case, &d).unwrap();
     let trace = ftc_faults(&sim);
     let (p1, p2) = (trace.column("premise true"), trace.column("premise 2 true"));
     let (phi, phidot) = (trace.column("phi (rad)"), trace.column("phidot (rad/s)"));
@@ -124,7 +125,7 @@ fn two_premises_give_four_corner_rules_designed_verified_and_simulated() {
             assert!((mus[c][i] - closed[c]).abs() < 1e-12, "sample {i} rule {c}");
         }
     }
-    let ftc = &sim.runs["ftc_faults"];
+    let ftc = common::ts_run(&sim, "ftc_faults");
     assert!(!ftc.leaves_domain, "the FTC run leaves the region");
     let x0 = 0.4;
     assert!(
@@ -177,9 +178,9 @@ fn measured_premises_give_the_plants_weights_to_the_runtime() {
         .replace("expr = \"sinc(phi)\" }", "expr = \"sinc(phi)\", measured = true }")
         .replace("expr = \"phidot^2\" }", "expr = \"phidot^2\", measured = true }");
     let case = Case::parse("measured.toml", &text).unwrap();
-    let d = ts_case::run_ts_design(&case).unwrap();
+    let d = pipeline::law::design_case(&case).unwrap();
     assert!(d.design.measured_premise.is_some() && d.design.certificate.verified);
-    let sim = ts_case::simulate_ts(&case, &d.design, &d.front).unwrap();
+    let sim = pipeline::simulate::simulate(&case, &d).unwrap();
     let trace = ftc_faults(&sim);
     for c in 1..=4 {
         let (t, e) = (

@@ -1,12 +1,13 @@
-//! Figures, traces and the HTML report. Knows plots and files, nothing of vehicles or LMIs:
-//! callers hand it plain series.
+//! Figures, the HTML report and atomic output. Knows plots, pages and files, nothing of vehicles
+//! or LMIs: callers hand it plain series and a [`document::Document`].
 
 #![warn(missing_docs)]
 
+pub mod document;
 mod figure;
-pub mod html;
 mod output;
 
+pub use document::{matrix_text, Block, Document, Section, Verdict};
 pub use figure::{
     render_png, render_png_atomic, render_svg, tick_label, Figure, LineStyle, Panel, Series,
 };

@@ -23,6 +23,9 @@ pub enum ReportError {
         /// The backend's message.
         message: String,
     },
+    /// The report page could not be rendered (a figure missing, the template).
+    #[error("report: {0}")]
+    Page(String),
     /// The output path holds something tsftc did not write: it is never deleted or replaced.
     #[error("{path}: {why}; tsftc only replaces directories it wrote itself (they hold {MARKER}){hint}", hint = if *.force_allowed { "; pass --force to replace this directory anyway" } else { "" })]
     NotOurs {

@@ -1,6 +1,7 @@
 //! Closed-loop simulation (METHOD.md §4, §7): the observer/controller runtime (what an ECU would
-//! run: allocation-free, no I/O, no solver), plants, signals and scenarios, fixed-step RK4 and
-//! adaptive Dormand–Prince integration segmented at switch times, traces and metrics.
+//! run: allocation-free, no I/O, no solver), the observer bank, plants, signals and scenarios; the
+//! continuous loop ([`run`]: fixed-step RK4 and adaptive Dormand–Prince integration segmented at
+//! switch times) and the sampled loop an ECU runs ([`sampled`]); traces and metrics ([`trace`]).
 //!
 //! Depends on `tsmodel` only: the designed matrices arrive as plain data ([`runtime::DesignedLaw`]), so
 //! the runtime an ECU would run links no SDP solver.
@@ -12,7 +13,9 @@ pub mod integrate;
 pub mod random;
 pub mod run;
 pub mod runtime;
+pub mod sampled;
 pub mod signal;
+pub mod trace;
 
 use thiserror::Error;
 

@@ -2,12 +2,12 @@
 //! scenario, sampled traces, and the metrics of a set of runs.
 
 use crate::integrate::{dp45_segment, rk4_segment, Scratch, Stats, System};
-use crate::runtime::{Law, ObserverController};
+use crate::runtime::ObserverController;
 use crate::signal::{Compiled, Signal};
+pub use crate::trace::Trace;
 use crate::SimError;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use tsmodel::PremiseMap;
 
 /// A plant to simulate: `ẋ = F(x, u_tot, d)`.
@@ -29,7 +29,7 @@ pub struct TsPlant<'a, P: PremiseMap> {
 
 /// The rule weights at `(x, u)` into `mu`: of the one premise (`first`, when the caller has
 /// it already), or of every premise of a grid rule base (no allocation).
-fn weights_of(
+pub(crate) fn weights_of(
     premise: &impl PremiseMap,
     rules: &tsmodel::RuleBase,
     (x, u): (&[f64], &[f64]),
@@ -53,7 +53,7 @@ fn weights_of(
 
 /// The premises 2 … p at `(x, u)` (premise 1 is `premise true`/`premise est`), as the trace
 /// columns `premise k true`/`premise k est` hold them.
-fn extra_premises(
+pub(crate) fn extra_premises(
     premise: &impl PremiseMap,
     x: &[f64],
     u: &[f64],
@@ -654,94 +654,6 @@ impl<P: Plant, M: PremiseMap> System for LoopSystem<'_, P, M> {
     }
 }
 
-/// A sampled run: one row per sample, named columns, stored row after row in one buffer (a
-/// 20 s run at 1 kHz is 20 001 rows; one allocation, not one per row).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Trace {
-    /// Column names with units.
-    pub columns: Vec<String>,
-    /// The samples, row-major: row i is `data[i·w .. (i+1)·w]` with w = `columns.len()`.
-    pub data: Vec<f64>,
-    /// Integrator counters.
-    pub stats: Stats,
-}
-
-impl Trace {
-    /// The rows, in time order.
-    pub fn rows(&self) -> std::slice::ChunksExact<'_, f64> {
-        self.data.chunks_exact(self.columns.len().max(1))
-    }
-
-    /// Number of samples.
-    pub fn len(&self) -> usize {
-        self.data.len() / self.columns.len().max(1)
-    }
-
-    /// Whether the trace has no sample.
-    pub fn is_empty(&self) -> bool {
-        self.data.is_empty()
-    }
-
-    /// Index of a column.
-    pub fn col(&self, name: &str) -> Option<usize> {
-        self.columns.iter().position(|c| c == name)
-    }
-
-    /// A column as a vector; an error naming the column and listing the trace's columns when
-    /// there is none of that name.
-    pub fn try_column(&self, name: &str) -> Result<Vec<f64>, SimError> {
-        let k = self.col(name).ok_or_else(|| {
-            SimError::Trace(format!(
-                "no column '{name}' (columns: {})",
-                self.columns.join(", ")
-            ))
-        })?;
-        Ok(self.rows().map(|r| r[k]).collect())
-    }
-
-    /// A column as a vector, for the program's own column names (those of
-    /// [`trace_columns`]). Limit: a name that is not a column gives an empty vector in a
-    /// release build (a debug build asserts, so tests catch a misspelt name); use
-    /// [`Trace::try_column`] for names that come from input.
-    pub fn column(&self, name: &str) -> Vec<f64> {
-        debug_assert!(
-            self.col(name).is_some(),
-            "trace has no column '{name}' (columns: {:?})",
-            self.columns
-        );
-        self.try_column(name).unwrap_or_default()
-    }
-
-    /// CSV text.
-    pub fn to_csv(&self) -> String {
-        let mut s = self.columns.join(",");
-        s.push('\n');
-        for r in self.rows() {
-            let line: Vec<String> = r.iter().map(|v| format!("{v:.9e}")).collect();
-            s += &line.join(",");
-            s.push('\n');
-        }
-        s
-    }
-}
-
-/// Column names of a trace: `state_names` are the plant states with units.
-pub fn trace_columns(state_names: &[&str], s: usize, m: usize, nd: usize, r: usize) -> Vec<String> {
-    let mut c = vec!["t (s)".to_string()];
-    c.extend(state_names.iter().map(|n| n.to_string()));
-    c.extend(state_names.iter().map(|n| format!("{n} est")));
-    c.extend((0..s).map(|k| format!("f{} (rad/s)", k + 1)));
-    c.extend((0..s).map(|k| format!("f{} est (rad/s)", k + 1)));
-    c.extend((0..m).map(|k| format!("u{} (rad)", k + 1)));
-    c.extend((0..m).map(|k| format!("known input {} (rad)", k + 1)));
-    c.extend((0..nd).map(|k| format!("d{} (kN·m)", k + 1)));
-    c.extend((0..r).map(|k| format!("mu{} true", k + 1)));
-    c.extend((0..r).map(|k| format!("mu{} est", k + 1)));
-    c.push("premise true".into());
-    c.push("premise est".into());
-    c
-}
-
 /// Appends the trace row at `(t, w)`: the caller has just evaluated the right-hand side there,
 /// so the runtime's outputs and the loop's signals belong to this point.
 fn sample<P: Plant, M: PremiseMap>(
@@ -1001,131 +913,4 @@ pub fn simulate<P: Plant, M: PremiseMap>(
         data: rows,
         stats,
     })
-}
-
-/// RMS and max of a signal.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
-pub struct RmsMax {
-    /// Root mean square.
-    pub rms: f64,
-    /// Max |value|.
-    pub max: f64,
-}
-
-impl RmsMax {
-    /// Of a series.
-    pub fn of(v: impl Iterator<Item = f64>) -> Self {
-        let (mut ss, mut mx, mut n) = (0.0, 0.0f64, 0usize);
-        for x in v {
-            ss += x * x;
-            mx = mx.max(x.abs());
-            n += 1;
-        }
-        Self {
-            rms: if n > 0 { (ss / n as f64).sqrt() } else { 0.0 },
-            max: mx,
-        }
-    }
-}
-
-/// Metrics of one run, keyed `est_err_<state>`, `fault_err_<k>`, `dev_<state>`, `u`.
-pub fn metrics(
-    trace: &Trace,
-    reference: &Trace,
-    state_keys: &[&str],
-    state_cols: &[&str],
-    s: usize,
-) -> BTreeMap<String, RmsMax> {
-    let mut out = BTreeMap::new();
-    for (key, col) in state_keys.iter().zip(state_cols) {
-        let (x, xh) = (trace.column(col), trace.column(&format!("{col} est")));
-        out.insert(
-            format!("est_err_{key}"),
-            RmsMax::of(x.iter().zip(&xh).map(|(a, b)| b - a)),
-        );
-        let xr = reference.column(col);
-        out.insert(
-            format!("dev_{key}"),
-            RmsMax::of(x.iter().zip(&xr).map(|(a, b)| a - b)),
-        );
-    }
-    for k in 0..s {
-        let (f, fh) = (
-            trace.column(&format!("f{} (rad/s)", k + 1)),
-            trace.column(&format!("f{} est (rad/s)", k + 1)),
-        );
-        out.insert(
-            format!("fault_err_{}", k + 1),
-            RmsMax::of(f.iter().zip(&fh).map(|(a, b)| b - a)),
-        );
-    }
-    out.insert("u".into(), RmsMax::of(trace.column("u1 (rad)").into_iter()));
-    out
-}
-
-/// Premise statistics of a run.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
-pub struct PremiseStats {
-    /// max of the true premise.
-    pub max_premise: f64,
-    /// min of μ_1 (true).
-    pub min_mu1: f64,
-    /// max |μ_1(ξ) − μ_1(ξ̂)|.
-    pub max_mu1_mismatch: f64,
-}
-
-/// Premise statistics from a trace.
-pub fn premise_stats(trace: &Trace) -> PremiseStats {
-    let xi = trace.column("premise true");
-    let mu = trace.column("mu1 true");
-    let muh = trace.column("mu1 est");
-    PremiseStats {
-        max_premise: xi.iter().copied().fold(0.0, f64::max),
-        min_mu1: mu.iter().copied().fold(1.0, f64::min),
-        max_mu1_mismatch: mu
-            .iter()
-            .zip(&muh)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max),
-    }
-}
-
-/// The law of a run name and whether its faults are on, for the names in [`RUNS`]; `None` for
-/// any other name (an unknown run is never silently the open loop).
-pub fn run_law(name: &str) -> Option<(Law, bool)> {
-    match name {
-        "ftc_faults" => Some((Law::Ftc, true)),
-        "ftc_faultfree" => Some((Law::Ftc, false)),
-        "noftc_faults" => Some((Law::NoFtc, true)),
-        "noftc_faultfree" => Some((Law::NoFtc, false)),
-        "open_loop" => Some((Law::OpenLoop, true)),
-        _ => None,
-    }
-}
-
-/// The five runs of a case, in report order.
-pub const RUNS: [&str; 5] = [
-    "ftc_faults",
-    "ftc_faultfree",
-    "noftc_faults",
-    "noftc_faultfree",
-    "open_loop",
-];
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn an_unknown_column_is_an_error_listing_the_columns() {
-        let trace = Trace {
-            columns: vec!["t (s)".into(), "x1".into()],
-            data: vec![0.0, 1.0, 0.5, 2.0],
-            stats: Stats::default(),
-        };
-        assert_eq!(trace.try_column("x1").unwrap(), vec![1.0, 2.0]);
-        assert_eq!(trace.column("t (s)"), vec![0.0, 0.5]);
-        let e = trace.try_column("x2").unwrap_err().to_string();
-        assert_eq!(e, "trace: no column 'x2' (columns: t (s), x1)");
-    }
 }

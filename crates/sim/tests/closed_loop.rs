@@ -6,13 +6,19 @@ use common::designed_law;
 
 use nalgebra::DMatrix;
 use sim::integrate::Stats;
-use sim::run::{simulate, trace_columns, Integrator, LoopSetup, Plant as _, Scenario, TsPlant};
+use sim::run::{simulate, Integrator, LoopSetup, Plant as _, Scenario, TsPlant};
 use sim::runtime::{Law, ObserverController};
 use sim::signal::{End, Piece, Signal};
+use sim::trace::{trace_columns, Signals};
 use synth::controller::{design_controller, ControllerDesign, ControllerOptions};
 use synth::descriptor::Plant;
 use synth::observer::{design_observer, ObserverDesign, ObserverOptions, ObserverStructure};
 use tsmodel::{Membership, PremiseMap, RuleBase, TsModel};
+
+/// The test plants' signals as the vehicle's loop names them (x1, x2; rad/s, rad, kN·m).
+fn signals() -> Signals {
+    Signals::new(&[("x1", ""), ("x2", "")], &["rad/s"], &["rad"], &["kN·m"])
+}
 
 /// ξ = |x_1 − u|, a stand-in for the vehicle's |α_f|.
 struct Slip;
@@ -164,7 +170,7 @@ fn run_faults(
         scenario: &compiled,
         with_faults,
     };
-    let trace = simulate(setup, integrator, trace_columns(&["x1", "x2"], 1, 1, 1, 2)).unwrap();
+    let trace = simulate(setup, integrator, trace_columns(&signals(), 2)).unwrap();
     (trace.rows().map(<[f64]>::to_vec).collect(), trace.stats)
 }
 
@@ -509,7 +515,7 @@ fn an_unstable_loop_is_reported_as_diverged_with_its_time() {
             scenario: &compiled,
             with_faults: true,
         };
-        match simulate(setup, integrator, trace_columns(&["x1", "x2"], 1, 1, 1, 2)) {
+        match simulate(setup, integrator, trace_columns(&signals(), 2)) {
             Err(e @ sim::SimError::Diverged { t, .. }) => {
                 assert!((5.5..7.0).contains(&t), "{integrator:?}: {e}");
                 assert!(e.to_string().starts_with("diverged at t = "), "{e}");

@@ -11,9 +11,10 @@
 
 use clap::{Parser, Subcommand};
 use pipeline::label::Label;
+use pipeline::matrices::{analyze, model_file};
 use pipeline::output;
 use pipeline::Error;
-use pipeline::{analyze, bench, campaign, case, design, fit, model_file, run, simulate, ts_case};
+use pipeline::{bench, campaign, case, design, law, run, simulate};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -174,7 +175,7 @@ struct SweepArgs {
 
 /// `tsftc sweep`: everything is checked before the first solve, so bad input costs nothing.
 fn sweep(args: SweepArgs, overwrite: report::Overwrite) -> Result<(), Error> {
-    use pipeline::sweep;
+    use pipeline::matrices::sweep;
     let params = args
         .params
         .iter()
@@ -208,7 +209,7 @@ fn sweep(args: SweepArgs, overwrite: report::Overwrite) -> Result<(), Error> {
         &sweep::SweepOptions { decay: args.decay },
     )?;
     let dir = output::out_dir(Some(target), "", overwrite)?;
-    sweep::write(&dir, &result)?;
+    output::write_sweep(&dir, &result)?;
     print!("{}", sweep::summary(&result));
     println!("wrote {}", dir.display());
     Ok(())
@@ -267,56 +268,6 @@ enum SynthCommand {
         #[arg(long)]
         json: bool,
     },
-}
-
-/// `tsftc campaign` of a case with `[bank]` (issue 14): the bank in the loop, diagnosis metrics.
-fn esc_campaign(
-    case: &case::Case,
-    runs: usize,
-    seed: u64,
-    threads: Option<usize>,
-    sharded: bool,
-    out: Option<PathBuf>,
-    overwrite: report::Overwrite,
-) -> Result<(), Error> {
-    if sharded {
-        return Err(Error::Input(format!(
-            "case '{}': a [bank] campaign does not run as shards (--shard)",
-            case.name
-        )));
-    }
-    let started = std::time::Instant::now();
-    let c = pipeline::esc::run_campaign(case, runs, seed, threads.unwrap_or(0), &Console::new())?;
-    let seconds = started.elapsed().as_secs_f64();
-    let dir = output::out_dir(out, &format!("{}/campaign", case.name), overwrite)?;
-    output::write_esc_campaign(&dir, &c)?;
-    let s = pipeline::esc::summary(&c);
-    let pct = |v: &serde_json::Value| {
-        v.as_f64()
-            .map_or("n/a".to_string(), |x| format!("{:.1} %", 100.0 * x))
-    };
-    let d = &s["diagnosis"];
-    println!(
-        "campaign: {runs} runs (bank in the loop) in {seconds:.2} s → {}",
-        dir.display()
-    );
-    println!(
-        "FTC pass: {} of all runs, {} of fault runs",
-        pct(&s["ftc_pass_rate"]),
-        pct(&s["ftc_pass_rate_with_faults"])
-    );
-    println!(
-        "diagnosis: isolation {} (faults ≥ {}; gyros {}), false isolation {} of fault-free runs, median isolation delay {} s (bias ≥ {})",
-        pct(&d["isolation_rate"]),
-        d["criterion_size"],
-        pct(&d["isolation_rate_gyro"]),
-        pct(&d["false_isolation_rate"]),
-        d["median_isolation_delay_s"]
-            .as_f64()
-            .map_or("n/a".to_string(), |x| format!("{x:.3}")),
-        d["criterion_size"]
-    );
-    Ok(())
 }
 
 /// Prints one line per finished stage and a campaign progress bar on a terminal.
@@ -408,14 +359,15 @@ fn synth(cmd: SynthCommand) -> Result<(), Error> {
             json,
         } => {
             let m = model_file::ModelFile::read(&model)?;
-            let relaxation = pipeline::synth::parse_relaxation(&relaxation)?;
+            let relaxation = pipeline::matrices::synth::parse_relaxation(&relaxation)?;
             let opts = synth::controller::ControllerOptions {
                 relaxation,
                 decay,
                 max_decay,
                 ..Default::default()
             };
-            let out = pipeline::synth::controller(&m, &model.display().to_string(), &opts)?;
+            let out =
+                pipeline::matrices::synth::controller(&m, &model.display().to_string(), &opts)?;
             if json {
                 print_json(&out)?;
             } else if out.feasible {
@@ -441,13 +393,13 @@ fn synth(cmd: SynthCommand) -> Result<(), Error> {
         } => {
             let m = model_file::ModelFile::read(&model)?;
             let opts = synth::observer::ObserverOptions {
-                structure: pipeline::synth::parse_structure(&structure)?,
-                variant: pipeline::synth::parse_variant(&variant)?,
-                disk: pipeline::synth::parse_disk(&disk)?,
+                structure: pipeline::matrices::synth::parse_structure(&structure)?,
+                variant: pipeline::matrices::synth::parse_variant(&variant)?,
+                disk: pipeline::matrices::synth::parse_disk(&disk)?,
                 weight_lambda,
                 ..Default::default()
             };
-            let out = pipeline::synth::observer(&m, &model.display().to_string(), &opts)?;
+            let out = pipeline::matrices::synth::observer(&m, &model.display().to_string(), &opts)?;
             if json {
                 print_json(&out)?;
             } else if let (Some(g), Some(l)) = (out.gamma, out.lambda) {
@@ -484,7 +436,7 @@ fn cases(write: Option<String>, to: Option<PathBuf>) -> Result<(), Error> {
     let path = to.unwrap_or_else(|| PathBuf::from(format!("{name}.toml")));
     // every section a run uses, with the values in force, so the file shows what will run
     let text = case::written::with_every_section(&format!("embedded case '{name}'"), text)?;
-    output::write_case_file(&path, &text)?;
+    output::write_new_file(&path, &text)?;
     println!("wrote {}", path.display());
     Ok(())
 }
@@ -508,13 +460,13 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Fit { case, out, json } => {
             let case = load_case(case.as_deref())?;
-            let outcome = fit::run_fit(&case)?;
+            let outcome = pipeline::plant::vehicle::fit::run_fit(&case)?;
             let dir = output::out_dir(out, &case.name, overwrite)?;
             let text = output::write_fit(&dir, &outcome)?;
             if json {
                 println!("{text}");
             } else {
-                print!("{}", fit::summary(&outcome));
+                print!("{}", pipeline::plant::vehicle::fit::summary(&outcome));
                 println!("wrote {}", dir.display());
             }
             Ok(())
@@ -525,28 +477,40 @@ fn run(cli: Cli) -> Result<(), Error> {
             json,
         } => {
             let case = load_case(arg.as_deref())?;
-            if case.ts.is_some() {
-                return ts_design(&case, out, json, overwrite)
-                    .map_err(|e| naming_case_file(arg.as_deref(), e));
-            }
-            let outcome =
-                design::run_design(&case).map_err(|e| naming_case_file(arg.as_deref(), e))?;
+            let designed =
+                law::design_case(&case).map_err(|e| naming_case_file(arg.as_deref(), e))?;
             let dir = output::out_dir(out, &case.name, overwrite)?;
-            let text = output::write_design(&dir, &outcome)?;
+            let text = output::write_design(&dir, &designed)?;
+            let d = &designed.design;
             if json {
                 println!("{text}");
             } else {
-                print!("{}", design::summary(&outcome.design));
-                let authority = simulate::loop_authority(&outcome.design);
-                let line = simulate::authority_line(&authority);
+                print!("{}", design::summary(d));
+                if let Some(front) = designed.plant.as_ts() {
+                    println!(
+                        "premise: {}",
+                        pipeline::plant::ts::report::premise_statement(front, d)
+                    );
+                }
+                let authority = design::loop_authority(d);
+                let line = design::authority_line(&authority);
                 if authority.negligible {
                     println!("WARNING: {line}");
                 } else {
                     println!("{line}");
                 }
+                if let Some(b) = &d.bank {
+                    println!(
+                        "bank: {} hypotheses, thresholds {:?} from {} fault-free runs; the switched loop that runs is {}",
+                        b.bank.hypotheses.len(),
+                        b.thresholds,
+                        b.calibration_runs,
+                        if b.dwell_certified { "certified" } else { "NOT certified over the operating range" }
+                    );
+                }
                 println!("wrote {}", dir.join("design.json").display());
             }
-            if outcome.design.certificate.verified {
+            if d.certificate.verified {
                 Ok(())
             } else {
                 Err(Error::Failed("the FTC closed loop is NOT verified by the certificate (design.json written for inspection)".into()))
@@ -570,30 +534,22 @@ fn run(cli: Cli) -> Result<(), Error> {
             action: Some(CampaignAction::Merge { inputs, out }),
             ..
         } => {
-            let shards = ts_case::read_campaign_shards(&inputs)?;
+            let merged = campaign::merge(campaign::read_shards(&inputs)?)?;
             let dir = out
                 .or_else(|| inputs.first().filter(|p| p.is_dir()).cloned())
                 .unwrap_or_else(|| PathBuf::from("."));
-            let (runs, pass) = match shards {
-                ts_case::CampaignShards::Vehicle(shards) => {
-                    let merged = campaign::merge(shards)?;
-                    let dir = output::out_dir(Some(dir.clone()), "", overwrite)?;
-                    output::write_campaign(&dir, &merged)?;
-                    (merged.records.len(), campaign::pass_rate_line(&merged))
-                }
-                ts_case::CampaignShards::Ts(shards) => {
-                    let merged = ts_case::merge_ts(shards)?;
-                    let dir = output::out_dir(Some(dir.clone()), "", overwrite)?;
-                    output::write_ts_campaign(&dir, &merged)?;
-                    (merged.records.len(), ts_case::pass_rate_line(&merged))
-                }
-            };
-            println!("merged {runs} runs into {}", dir.display());
-            println!("pass: {pass}");
+            let dir = output::out_dir(Some(dir), "", overwrite)?;
+            output::write_campaign(&dir, &merged)?;
+            println!(
+                "merged {} runs into {}",
+                merged.records.len(),
+                dir.display()
+            );
+            println!("pass: {}", campaign::pass_rate_line(&merged));
             Ok(())
         }
         Command::Campaign {
-            case,
+            case: arg,
             runs,
             seed,
             threads,
@@ -601,22 +557,25 @@ fn run(cli: Cli) -> Result<(), Error> {
             out,
             action: None,
         } => {
-            let case = load_case(case.as_deref())?;
-            if case.ts.is_some() {
-                return ts_campaign(&case, runs, seed, threads, shard, out, overwrite);
-            }
-            let runs = runs.unwrap_or(case.campaign.runs);
-            let seed = seed.unwrap_or(case.campaign.seed);
-            if case.bank.is_some() {
-                return esc_campaign(&case, runs, seed, threads, shard.is_some(), out, overwrite);
-            }
+            let case = load_case(arg.as_deref())?;
             let shard_km = shard
                 .as_deref()
                 .map(campaign::parse_shard)
                 .transpose()?
                 .unwrap_or((0, 1));
-            let c = campaign::run_case_campaign(
+            // the plant's front end first: its campaign's runs and seed are the defaults, and a
+            // shard without runs is refused before the design
+            let plant = pipeline::plant::Plant::front_end(&case)
+                .map_err(|e| naming_case_file(arg.as_deref(), e))?;
+            let plan = campaign::plan(&case, &plant);
+            let runs = runs.unwrap_or(plan.runs);
+            let seed = seed.unwrap_or(plan.seed);
+            campaign::shard_runs(runs, shard_km)?;
+            let designed =
+                law::design_on(&case, plant).map_err(|e| naming_case_file(arg.as_deref(), e))?;
+            let c = campaign::run_campaign(
                 &case,
+                &designed,
                 runs,
                 seed,
                 shard_km,
@@ -642,10 +601,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                     c.threads,
                     dir.display()
                 );
-                println!("pass: {}", campaign::pass_rate_line(result));
-                for v in result.settings.iter().flat_map(|s| &s.void_criteria) {
-                    println!("void: {} for {}: {}", v.criterion, v.law, v.reason);
-                }
+                print_campaign(result);
             }
             Ok(())
         }
@@ -655,10 +611,6 @@ fn run(cli: Cli) -> Result<(), Error> {
             // refuse a target that is not tsftc's before any work
             report::check_ownership(&target, overwrite)?;
             let console = Console::new();
-            if case.ts.is_some() {
-                return ts_run(&case, &target, overwrite, &console)
-                    .map_err(|e| naming_case_file(arg.as_deref(), e));
-            }
             let r = run::run(&case, &console).map_err(|e| naming_case_file(arg.as_deref(), e))?;
             let t0 = std::time::Instant::now();
             output::write_run(&target, overwrite, &r)?;
@@ -667,14 +619,17 @@ fn run(cli: Cli) -> Result<(), Error> {
                 &format!("{}", target.join("report.html").display()),
                 t0.elapsed().as_secs_f64(),
             );
-            if r.pipeline.design.certificate.verified {
+            print_verdict(&r);
+            if r.summary.headline.green {
                 Ok(())
-            } else {
+            } else if !r.pipeline.designed.design.certificate.verified {
                 Err(Error::Failed(format!(
                     "the FTC closed loop of '{}' is NOT verified (report written to {})",
                     case.name,
                     target.display()
                 )))
+            } else {
+                Ok(())
             }
         }
         Command::Cases { write, to } => cases(write, to),
@@ -694,17 +649,25 @@ fn run(cli: Cli) -> Result<(), Error> {
                 )));
             }
             let case = load_case(case.as_deref())?;
-            if case.ts.is_some() {
-                return ts_replay(&case, index, seed, out, json, overwrite);
-            }
-            let seed = seed.unwrap_or(case.campaign.seed);
-            let (record, traces) = campaign::replay(&case, index, seed)?;
+            let designed = law::design_case(&case)?;
+            let r = campaign::replay(&case, &designed, index, seed)?;
             let dir = output::out_dir(out, &format!("{}/replay-{index}", case.name), overwrite)?;
-            let text = output::write_replay(&dir, &record, &traces)?;
+            let text = output::write_replay(&dir, &r, &designed.plant.signals(&case))?;
             if json {
                 println!("{text}");
             } else {
-                println!("replayed run {index} (seed {seed}) into {}", dir.display());
+                let passes: Vec<String> = r
+                    .record
+                    .loops
+                    .iter()
+                    .map(|(name, o)| format!("{name} {}", if o.pass { "pass" } else { "FAIL" }))
+                    .collect();
+                println!(
+                    "replayed run {index} (seed {}) into {}: {}",
+                    r.seed,
+                    dir.display(),
+                    passes.join(", ")
+                );
             }
             Ok(())
         }
@@ -718,50 +681,32 @@ fn run(cli: Cli) -> Result<(), Error> {
             ..
         } => {
             let case = load_case(case.as_deref())?;
-            if case.ts.is_some() {
-                return ts_simulate(&case, design, out, json, plant_differs, overwrite);
-            }
-            let (fit, design, mismatch) = match design {
+            let (designed, mismatch) = match design {
                 Some(path) => {
                     let stored = design::read_design_file(&path)?;
-                    let fit = fit::run_fit(&case)?;
-                    let mismatch = simulate::design_mismatch(&stored, &fit)?;
-                    if let (Some(what), false) = (&mismatch, plant_differs) {
-                        return Err(Error::Input(format!(
-                            "{}: made for another plant than case '{}' (design for '{}'): {what}; pass --plant-differs if that is the point",
-                            path.display(),
-                            case.name,
-                            stored.case
-                        )));
-                    }
-                    (fit, stored, mismatch)
+                    law::with_stored_design(
+                        &case,
+                        stored,
+                        &path.display().to_string(),
+                        plant_differs,
+                    )?
                 }
-                None => {
-                    let o = design::run_design(&case)?;
-                    (o.fit, o.design, None)
-                }
+                None => (law::design_case(&case)?, None),
             };
-            let mut outcome = simulate::run_all(
-                &case,
-                &design,
-                &fit.vehicle,
-                &fit.ts.fitted,
-                &case.scenario(),
-            )?;
+            let mut outcome = simulate::simulate(&case, &designed)?;
             outcome.set_design_mismatch(mismatch);
-            pipeline::esc::attach(&case, &fit, &design, &mut outcome)?;
             if let Some(what) = &outcome.design_mismatch {
                 eprintln!("tsftc: warning: the design was made for another plant: {what}");
             }
             let dir = output::out_dir(out, &case.name, overwrite)?;
-            let text = output::write_simulation(&dir, &case, &fit, &outcome)?;
+            let text = output::write_simulation(&dir, &case, &designed, &outcome)?;
             if json {
                 println!("{text}");
             } else {
                 print!("{}", simulate::summary(&outcome));
-                let authority = simulate::loop_authority(&design);
+                let authority = design::loop_authority(&designed.design);
                 if authority.negligible {
-                    println!("WARNING: {}", simulate::authority_line(&authority));
+                    println!("WARNING: {}", design::authority_line(&authority));
                 }
                 println!("wrote {}", dir.display());
             }
@@ -794,180 +739,97 @@ fn run(cli: Cli) -> Result<(), Error> {
     }
 }
 
-/// `tsftc design` on a `[ts]` case.
-fn ts_design(
-    case: &case::Case,
-    out: Option<PathBuf>,
-    json: bool,
-    overwrite: report::Overwrite,
-) -> Result<(), Error> {
-    let outcome = ts_case::run_ts_design(case)?;
-    let dir = output::out_dir(out, &case.name, overwrite)?;
-    let text = output::write_ts_design(&dir, &outcome)?;
-    if json {
-        println!("{text}");
-    } else {
-        print!("{}", design::summary(&outcome.design));
-        println!(
-            "premise: {}",
-            ts_case::premise_statement(&outcome.front, &outcome.design)
-        );
-        println!("wrote {}", dir.join("design.json").display());
+/// The campaign's pass rates, its void criteria, each loop's worst failing run with the command
+/// that replays it, and a bank's diagnosis.
+fn print_campaign(result: &campaign::ShardFile) {
+    println!("pass: {}", campaign::pass_rate_line(result));
+    for v in &result.settings.void_criteria {
+        println!("void: {} for {}: {}", v.criterion, v.law, v.reason);
     }
-    if outcome.design.certificate.verified {
-        Ok(())
-    } else {
-        Err(Error::Failed("the FTC closed loop is NOT verified by the certificate (design.json written for inspection)".into()))
-    }
-}
-
-/// `tsftc simulate` on a `[ts]` case.
-fn ts_simulate(
-    case: &case::Case,
-    design_path: Option<PathBuf>,
-    out: Option<PathBuf>,
-    json: bool,
-    plant_differs: bool,
-    overwrite: report::Overwrite,
-) -> Result<(), Error> {
-    let front = ts_case::front_end(case)?;
-    let (design, mismatch) = match design_path {
-        Some(path) => {
-            let stored = design::read_design_file(&path)?;
-            let origin = path.display().to_string();
-            let mismatch =
-                ts_case::stored_design_for(case, &front, &stored, &origin, plant_differs)?;
-            (stored, mismatch)
+    let s = campaign::summary(result);
+    if let Some(worst) = s["worst_failing"].as_object() {
+        for (name, w) in worst {
+            if let Some(cmd) = w["replay"].as_str() {
+                println!("worst failing {name}: run {} — {cmd}", w["index"]);
+            }
         }
-        None => (ts_case::run_ts_design(case)?.design, None),
-    };
-    let mut outcome = ts_case::simulate_ts(case, &design, &front)?;
-    outcome.design_mismatch = mismatch;
-    if let Some(what) = &outcome.design_mismatch {
-        eprintln!("tsftc: warning: the design was made for another plant: {what}");
     }
-    let dir = output::out_dir(out, &case.name, overwrite)?;
-    let text = output::write_ts_simulation(&dir, case, &outcome, &front.section, front.model.s())?;
-    if json {
-        println!("{text}");
-    } else {
-        print!("{}", ts_case::sim_summary(&outcome, &front.section));
-        println!("wrote {}", dir.display());
+    let d = &s["diagnosis"];
+    if !d.is_null() {
+        let pct = |v: &serde_json::Value| {
+            v.as_f64()
+                .map_or("n/a".to_string(), |x| format!("{:.1} %", 100.0 * x))
+        };
+        println!(
+            "diagnosis: isolation {} (faults ≥ {}; gyros {}), false isolation {} of fault-free runs, median isolation delay {} s (bias ≥ {})",
+            pct(&d["isolation_rate"]),
+            d["criterion_size"],
+            pct(&d["isolation_rate_gyro"]),
+            pct(&d["false_isolation_rate"]),
+            d["median_isolation_delay_s"]
+                .as_f64()
+                .map_or("n/a".to_string(), |x| format!("{x:.3}")),
+            d["criterion_size"]
+        );
     }
-    Ok(())
 }
 
-/// `tsftc campaign` on a `[ts]` case: the whole campaign, or with `--shard K/M` one shard file.
-fn ts_campaign(
-    case: &case::Case,
-    runs: Option<usize>,
-    seed: Option<u64>,
-    threads: Option<usize>,
-    shard: Option<String>,
-    out: Option<PathBuf>,
-    overwrite: report::Overwrite,
-) -> Result<(), Error> {
-    let shard_km = shard
-        .as_deref()
-        .map(campaign::parse_shard)
-        .transpose()?
-        .unwrap_or((0, 1));
-    // a shard without runs is refused before the design
-    ts_case::shard_runs(case, ts_case::ts_campaign_runs(case, runs), shard_km)?;
-    let d = ts_case::run_ts_design(case)?;
-    let c = ts_case::run_ts_campaign(
-        case,
-        &d.design,
-        &d.front,
-        runs,
-        seed,
-        shard_km,
-        threads.unwrap_or(0),
-        &Console::new(),
-    )?;
-    let dir = output::out_dir(out, &format!("{}/campaign", case.name), overwrite)?;
-    if shard.is_some() {
-        let path = output::write_ts_shard(&dir, &c)?;
-        println!(
-            "shard {}/{}: {} runs in {:.2} s → {}",
-            shard_km.0,
-            shard_km.1,
-            c.records.len(),
-            c.seconds,
-            path.display()
-        );
-        return Ok(());
-    }
-    output::write_ts_campaign(&dir, &c)?;
+/// After `run`: the headline, the gain with its authority, the budget in physical units and the
+/// campaign's runs inside it.
+fn print_verdict(r: &run::RunReport) {
+    let s = &r.summary;
+    let d = &r.pipeline.designed.design;
     println!(
-        "campaign: {} runs in {:.2} s → {}",
-        c.records.len(),
-        c.seconds,
-        dir.display()
+        "{}: {}",
+        if s.headline.green {
+            "VERDICT"
+        } else {
+            "VERDICT (red)"
+        },
+        s.headline.text
     );
-    println!("pass: {}", ts_case::pass_rate_line(&c));
-    Ok(())
-}
-
-/// `tsftc simulate --replay N` on a `[ts]` case: run N of its campaign again, with traces.
-fn ts_replay(
-    case: &case::Case,
-    index: usize,
-    seed: Option<u64>,
-    out: Option<PathBuf>,
-    json: bool,
-    overwrite: report::Overwrite,
-) -> Result<(), Error> {
-    let d = ts_case::run_ts_design(case)?;
-    let r = ts_case::replay_ts_run(case, &d.design, &d.front, index, seed)?;
-    let dir = output::out_dir(out, &format!("{}/replay-{index}", case.name), overwrite)?;
-    let text = output::write_ts_replay(&dir, &r, &d.front.section)?;
-    if json {
-        println!("{text}");
-    } else {
-        let passes: Vec<String> = ts_case::CAMPAIGN_LAWS
-            .iter()
-            .map(|law| {
-                format!(
-                    "{law} {} (final ratio {:.3e})",
-                    if r.record.pass[*law] { "pass" } else { "FAIL" },
-                    r.record.final_ratio[*law]
-                )
-            })
-            .collect();
+    let authority = design::loop_authority(d);
+    let gains: Vec<String> = d
+        .controller
+        .k
+        .iter()
+        .map(|k| {
+            format!(
+                "{:?}",
+                k.iter()
+                    .map(|v| (v * 1e4).round() / 1e4)
+                    .collect::<Vec<_>>()
+            )
+        })
+        .collect();
+    println!(
+        "controller: K = {} ({})",
+        gains.join(", "),
+        design::authority_line(&authority)
+    );
+    if let Some(b) = &d.certified_budget {
         println!(
-            "replayed run {index} (seed {}) into {}: {}",
-            r.seed,
-            dir.display(),
-            passes.join(", ")
+            "budget: |δ_d| ≤ {:.4} rad and |d| ≤ {:.3} {} ({:.0} % of the nominal inputs){}",
+            b.steer_rad,
+            b.disturbance,
+            b.disturbance_unit,
+            100.0 * b.scale_of_nominal,
+            if b.amplitude.verified {
+                ""
+            } else {
+                ": NOT certified"
+            }
         );
     }
-    Ok(())
-}
-
-/// `tsftc run` on a `[ts]` case.
-fn ts_run(
-    case: &case::Case,
-    target: &std::path::Path,
-    overwrite: report::Overwrite,
-    console: &Console,
-) -> Result<(), Error> {
-    let r = ts_case::run(case, console)?;
-    let t0 = std::time::Instant::now();
-    output::write_ts_run(target, overwrite, &r)?;
-    stage_line(
-        "report",
-        &format!("{}", target.join("report.html").display()),
-        t0.elapsed().as_secs_f64(),
-    );
-    if r.pipeline.design.design.certificate.verified {
-        Ok(())
-    } else {
-        Err(Error::Failed(format!(
-            "the FTC closed loop of '{}' is NOT verified (report written to {})",
-            case.name,
-            target.display()
-        )))
+    if let Some(c) = &r.pipeline.campaign {
+        let b = campaign::budget_counts(&c.result);
+        if !b.is_null() {
+            println!(
+                "campaign inside the budget: {} runs ({} failing), outside: {}",
+                b["inside"]["runs"], b["failures_inside"], b["outside"]["runs"]
+            );
+        }
+        print_campaign(&c.result);
     }
 }
 
@@ -998,14 +860,17 @@ mod tests {
         };
         let lib = synth::observer::ObserverOptions::default();
         assert_eq!(
-            pipeline::synth::parse_structure(&structure).unwrap(),
+            pipeline::matrices::synth::parse_structure(&structure).unwrap(),
             lib.structure
         );
         assert_eq!(
-            pipeline::synth::parse_variant(&variant).unwrap(),
+            pipeline::matrices::synth::parse_variant(&variant).unwrap(),
             lib.variant
         );
-        assert_eq!(pipeline::synth::parse_disk(&disk).unwrap(), lib.disk);
+        assert_eq!(
+            pipeline::matrices::synth::parse_disk(&disk).unwrap(),
+            lib.disk
+        );
         assert_eq!(weight_lambda, lib.weight_lambda);
         let cli = super::Cli::parse_from(["tsftc", "synth", "controller", "m.json"]);
         let super::Command::Synth(super::SynthCommand::Controller {
@@ -1016,7 +881,7 @@ mod tests {
         };
         let lib = synth::controller::ControllerOptions::default();
         assert_eq!(
-            pipeline::synth::parse_relaxation(&relaxation).unwrap(),
+            pipeline::matrices::synth::parse_relaxation(&relaxation).unwrap(),
             lib.relaxation
         );
         assert_eq!(decay, lib.decay);

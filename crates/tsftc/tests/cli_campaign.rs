@@ -122,13 +122,16 @@ fault_kinds = ["paper"]
     let dev = m["simulations"]["noftc_faults"]["dev_r"]["max"]
         .as_f64()
         .unwrap();
+    let metric = |rec: &serde_json::Value, run: &str, m: &str| {
+        rec["loops"][run]["metrics"][m].as_f64().unwrap()
+    };
     assert_eq!(
-        rec["ftc"]["est_err_r"].as_f64().unwrap(),
+        metric(rec, "ftc_faults", "est_err_r"),
         est,
         "zero-spread FTC estimation error"
     );
     assert_eq!(
-        rec["noftc"]["dev_r"].as_f64().unwrap(),
+        metric(rec, "noftc_faults", "dev_r"),
         dev,
         "zero-spread no-FTC deviation"
     );
@@ -152,15 +155,13 @@ fault_kinds = ["paper"]
         .stdout,
     )
     .unwrap();
-    // replay.json is the record plus its sampled parameters by name
-    let mut replay = replay;
-    let named = replay
-        .as_object_mut()
-        .unwrap()
-        .remove("parameters")
-        .unwrap();
-    assert_eq!(replay, c["records"][worst]);
-    assert_eq!(named["mu_peak"], replay["params"][0]);
+    // replay.json holds the record, its seed and its sampled parameters by name
+    assert_eq!(replay["record"], c["records"][worst]);
+    assert_eq!(replay["seed"], c["seed"]);
+    assert_eq!(
+        replay["parameters"]["mu_peak"],
+        replay["record"]["params"][0]
+    );
     // and its figure: β, r and u of every loop
     for ext in ["png", "svg"] {
         let f = d.join(format!("r/replay.{ext}"));
@@ -261,15 +262,19 @@ fn the_printed_replay_command_works_as_printed_for_a_case_file() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("c/summary.json")).unwrap()).unwrap();
     let command = summary["worst"][0]["replay"].as_str().unwrap().to_string();
+    // the case's path is absolute (quoted for the space), so the command works from anywhere
+    let path = std::fs::canonicalize(dir.path().join("my car.toml")).unwrap();
     assert!(
-        command.starts_with("tsftc simulate 'my car.toml' --replay "),
+        command.starts_with(&format!("tsftc simulate '{}' --replay ", path.display())),
         "{command}"
     );
-    // run it through a shell exactly as printed, with `tsftc` the binary under test
+    // run it through a shell exactly as printed, with `tsftc` the binary under test, from
+    // another directory than the campaign's
+    let elsewhere = tempfile::tempdir().unwrap();
     let line = command.replacen("tsftc", env!("CARGO_BIN_EXE_tsftc"), 1) + " --out r --json";
     let o = std::process::Command::new("sh")
         .args(["-c", &line])
-        .current_dir(dir.path())
+        .current_dir(elsewhere.path())
         .output()
         .unwrap();
     assert!(
@@ -282,7 +287,7 @@ fn the_printed_replay_command_works_as_printed_for_a_case_file() {
     assert!(replay["parameters"]["mu_peak"].is_number(), "{replay}");
     assert_eq!(
         replay["parameters"].as_object().unwrap().len(),
-        replay["params"].as_array().unwrap().len()
+        replay["record"]["params"].as_array().unwrap().len()
     );
 }
 
@@ -303,7 +308,7 @@ fn a_shard_record_without_its_parameters_is_refused_naming_the_run() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("bad.json: run 1: params has 0 values, expected 14"),
+        err.contains("bad.json: run 1: its record must hold the 14 sampled parameters (mu_peak"),
         "{err}"
     );
 }
@@ -344,7 +349,7 @@ fn a_campaign_judges_four_laws_around_the_cases_own_car() {
         serde_json::from_slice(&std::fs::read(d.join("c/summary.json")).unwrap()).unwrap();
     let (header, rows) = csv(&std::fs::read_to_string(d.join("c/runs.csv")).unwrap());
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
-    for law in ["ftc", "ftc_faultfree", "noftc", "open_loop"] {
+    for law in ["ftc_faults", "ftc_faultfree", "noftc_faults", "open_loop"] {
         let rate = s["pass_rate"][law].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&rate), "{law}: {rate}");
         // the rate is the fraction of passing rows of the law's column
@@ -367,11 +372,11 @@ fn a_campaign_judges_four_laws_around_the_cases_own_car() {
     assert_eq!(s["distributions"]["mass"]["low"], 1680.0);
     assert_eq!(s["distributions"]["speed"]["mean"], 25.0);
     let void = s["criteria"]["max_dev_r"]["void"].as_array().unwrap();
-    assert!(void.iter().any(|v| v["law"] == "ftc"), "{void:?}");
+    assert!(void.iter().any(|v| v["law"] == "ftc_faults"), "{void:?}");
     assert!(s["criteria"]["max_beta"]["meaning"].is_string());
     let c: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.join("c/campaign.json")).unwrap()).unwrap();
-    assert_eq!(c["settings"]["section"]["mass"]["high"], 1980.0);
+    assert_eq!(c["settings"]["distributions"]["mass"]["high"], 1980.0);
 }
 
 #[test]
@@ -417,16 +422,17 @@ fn steering_scale_and_shift_equal_the_scaled_and_delayed_scenario() {
         serde_json::from_slice(&std::fs::read(d.join("c/campaign.json")).unwrap()).unwrap();
     let rec = &c["records"][0];
     let sims = &m["simulations"];
+    let metric = |run: &str, m: &str| rec["loops"][run]["metrics"][m].as_f64().unwrap();
     assert_eq!(
-        rec["ftc"]["est_err_r"].as_f64().unwrap(),
+        metric("ftc_faults", "est_err_r"),
         sims["ftc_faults"]["est_err_r"]["max"].as_f64().unwrap()
     );
     assert_eq!(
-        rec["open_loop"]["max_beta"].as_f64().unwrap(),
+        metric("open_loop", "max_beta"),
         sims["open_loop"]["physics"]["max_beta"].as_f64().unwrap()
     );
     assert_eq!(
-        rec["noftc"]["max_r"].as_f64().unwrap(),
+        metric("noftc_faults", "max_r"),
         sims["noftc_faults"]["physics"]["max_r"].as_f64().unwrap()
     );
 }
@@ -442,7 +448,7 @@ fn the_afs_campaign_carries_the_budget_and_every_pass_rate() {
     let s: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("afs/summary.json")).unwrap())
             .unwrap();
-    for law in ["ftc", "ftc_faultfree", "noftc", "open_loop"] {
+    for law in ["ftc_faults", "ftc_faultfree", "noftc_faults", "open_loop"] {
         let r = s["pass_rate"][law].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&r), "{law}: {r}");
     }

@@ -240,7 +240,7 @@ fn a_case_with_a_campaign_section_gets_the_campaign_in_its_report() {
     let out = dir.path().join("c");
     let s = summary(&out);
     assert_eq!(s["campaign"]["runs"], 4);
-    for law in ["ftc", "ftc_faultfree", "noftc", "open_loop"] {
+    for law in ["ftc_faults", "ftc_faultfree", "noftc_faults", "open_loop"] {
         assert!(s["campaign"]["pass_rate"][law].is_number(), "{law}");
     }
     // the stage line names every law's pass rate

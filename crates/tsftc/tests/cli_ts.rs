@@ -46,14 +46,14 @@ fn a_small_ts_case_of_ones_own_runs_end_to_end() {
         "report.html",
         "summary.json",
         "design.json",
-        "states.png",
+        "fig5-states.png",
         "traces/ftc_faults.csv",
     ] {
         assert!(r.join(f).exists(), "{f}");
     }
     let s: serde_json::Value =
         serde_json::from_slice(&std::fs::read(r.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["verified"], true);
+    assert_eq!(s["certificate"]["verified"], true);
     let html = std::fs::read_to_string(r.join("report.html")).unwrap();
     assert!(html.contains("the T–S model of [ts]") && html.contains("|phi|"));
     // verify re-checks the written design; simulate with it reproduces the run's design
@@ -75,7 +75,7 @@ fn a_small_ts_case_of_ones_own_runs_end_to_end() {
     let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(m["plant"], "the T–S model of [ts]");
     assert!(
-        m["simulations"]["ftc_faults"]["final_abs_state"][0]
+        m["simulations"]["ftc_faults"]["physics"]["final_abs_state"][0]
             .as_f64()
             .unwrap()
             < 1e-2
@@ -209,7 +209,11 @@ fn a_ts_campaign_in_shards_merges_into_the_whole_campaign() {
     let json = |p: &str| serde_json::from_str::<serde_json::Value>(&read(p)).unwrap();
     let (merged, whole) = (json("merged/campaign.json"), json("whole/campaign.json"));
     assert_eq!(merged["records"], whole["records"]);
-    assert_eq!(merged["pass_rate"], whole["pass_rate"]);
+    let summary = |p: &str| json(p)["pass_rate"].clone();
+    assert_eq!(
+        summary("merged/summary.json"),
+        summary("whole/summary.json")
+    );
     assert_eq!(merged["shard"], serde_json::json!([0, 1]));
 
     refused(
@@ -260,7 +264,7 @@ fn a_ts_campaign_in_shards_merges_into_the_whole_campaign() {
     ]);
     refused(
         &["campaign", "merge", "shards", "vehicle", "--out", "m4"],
-        "merge one campaign at a time",
+        "from another campaign",
     );
     refused(
         &[
@@ -286,10 +290,10 @@ fn a_ts_campaign_in_shards_merges_into_the_whole_campaign() {
         )
         .unwrap();
     };
-    edited(r#""open_loop": false"#, r#""open loop": false"#);
+    edited(r#""open_loop": {"#, r#""open loop": {"#);
     refused(
         &["campaign", "merge", "bad", "--out", "m5"],
-        "must each hold exactly the laws",
+        "for each loop of ftc_faults, ftc_faultfree, noftc_faults, open_loop",
     );
     edited(
         r#""shard": [

@@ -217,8 +217,9 @@ pub struct Case {
     /// The ESC sensor cluster and its observer bank (issue 14); absent: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bank: Option<bank::BankSection>,
-    /// How the case was named: an embedded case's name or the path of its file (what a
-    /// printed command must repeat to find it again); empty for a case built in code.
+    /// How the case was named: an embedded case's name or the absolute path of its file (what
+    /// a printed command must repeat to find it again, from any directory); empty for a case
+    /// built in code.
     #[serde(skip)]
     pub source: String,
 }
@@ -458,7 +459,9 @@ impl Case {
             ))
         })?;
         let mut case = Self::parse(&path.display().to_string(), &text)?;
-        case.source = arg.to_string();
+        // absolute, so that a printed command (a replay) works from any directory
+        case.source = std::fs::canonicalize(path)
+            .map_or_else(|_| arg.to_string(), |p| p.display().to_string());
         Ok(case)
     }
 }

@@ -1,5 +1,6 @@
-//! `tsftc fit`: tyre curves → T–S memberships and stiffnesses → vertex matrices, with the
-//! comparison against the paper's printed data, `fit.json` and the tyre-fit figure.
+//! The vehicle's front end, `tsftc fit` (METHOD.md §7): tyre curves → T–S memberships and
+//! stiffnesses → vertex matrices, with the comparison against the paper's printed data,
+//! `fit.json` and the tyre-fit figure.
 
 use crate::case::Case;
 use crate::Error;
@@ -74,7 +75,7 @@ fn vertex_set(
 }
 
 /// The object written to `fit.json` and printed by `--json`.
-#[derive(Debug, Serialize)]
+#[derive(Clone, Debug, Serialize)]
 pub struct FitReport {
     /// Case name.
     pub case: String,
@@ -128,6 +129,7 @@ fn paper_printed_a() -> [DMatrix<f64>; 2] {
 }
 
 /// Everything `fit` computes, kept for later stages.
+#[derive(Clone)]
 pub struct FitOutcome {
     /// The nonlinear vehicle.
     pub vehicle: SingleTrack,

@@ -1,7 +1,7 @@
 //! Synthesis on raw matrices (`tsftc synth controller|observer MODEL.json`): the observer of
 //! METHOD.md §3 and the SOF PDC controller of §5 for a model file, with their JSON records.
 
-use crate::model_file::ModelFile;
+use crate::matrices::model_file::ModelFile;
 use crate::Error;
 use serde::Serialize;
 use synth::controller::{design_controller, ControllerOptions, Relaxation};

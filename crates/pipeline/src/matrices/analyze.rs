@@ -1,7 +1,7 @@
 //! `tsftc analyze MODEL.json`: vertex eigenvalues, common quadratic stability, decay rate and
 //! the common-P L2 gain of a set of vertex matrices.
 
-use crate::model_file::ModelFile;
+use crate::matrices::model_file::ModelFile;
 use crate::Error;
 use nalgebra::DMatrix;
 use serde::Serialize;
@@ -50,8 +50,8 @@ pub struct AnalysisReport {
 /// of a model file.
 ///
 /// ```
-/// let m = pipeline::model_file::ModelFile::parse("m.json", r#"{"A": [[[-1, 0], [0, -2]]]}"#)?;
-/// let r = pipeline::analyze::analyze(&m)?;
+/// let m = pipeline::matrices::model_file::ModelFile::parse("m.json", r#"{"A": [[[-1, 0], [0, -2]]]}"#)?;
+/// let r = pipeline::matrices::analyze::analyze(&m)?;
 /// assert!(r.quadratically_stable);
 /// # Ok::<(), pipeline::Error>(())
 /// ```

@@ -17,7 +17,10 @@
 //! 5. `z_k` advanced to `t + dt` by one RK4 step of `ż = Σ_j μ̂_j (T M_j z + T B̄_j u + T N_j y)`,
 //!    the weights `μ̂` from each observer's own estimate (unmeasured premises).
 
+mod controller;
+
 use crate::SimError;
+pub use controller::{BankController, BankLaw, ResidualStatistics};
 use nalgebra::DMatrix;
 use tsmodel::{CompiledRules, PremiseMap, RuleBase};
 
