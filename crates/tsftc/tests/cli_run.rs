@@ -368,3 +368,39 @@ fn the_headline_is_not_green_while_a_shown_run_spins() {
         "the paper report points to the remedy"
     );
 }
+
+/// `campaign` then `run` on the same case in the default place (issue 36 item 10): the campaign
+/// creates `tsftc-out/<case>/` on its way to `campaign/` and marks it as tsftc's, so the run
+/// may replace it; a directory of the user's there is still refused.
+#[test]
+fn run_after_campaign_replaces_the_output_tsftc_wrote() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = tsftc(
+        &["campaign", "vehicle-redundant", "--runs", "2"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let case_dir = dir.path().join("tsftc-out/vehicle-redundant");
+    assert!(case_dir.join(".tsftc-output").is_file());
+    assert!(case_dir.join("campaign/.tsftc-output").is_file());
+    let o = tsftc(&["run", "vehicle-redundant"], dir.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(case_dir.join("report.html").is_file());
+    // a user's own directory on the way is not claimed
+    let mine = dir.path().join("tsftc-out/vehicle-paper");
+    std::fs::create_dir_all(&mine).unwrap();
+    std::fs::write(mine.join("notes.txt"), "mine").unwrap();
+    let o = tsftc(&["campaign", "--runs", "1"], dir.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!mine.join(".tsftc-output").exists());
+    assert_eq!(
+        std::fs::read_to_string(mine.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    let o = tsftc(&["run"], dir.path());
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "a user's directory is not replaced"
+    );
+}

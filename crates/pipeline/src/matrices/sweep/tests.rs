@@ -1,4 +1,3 @@
-
 use super::*;
 
 fn err(r: Result<impl std::fmt::Debug, Error>) -> String {
