@@ -110,6 +110,7 @@ impl<P: PremiseMap> Plant for TsPlant<'_, P> {
 
 /// The scenario of a run (METHOD.md §7 for the vehicle). Deserialisation runs
 /// [`Scenario::validate`], so a case file's scenario is checked when the case is read.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(try_from = "ScenarioRaw")]
 pub struct Scenario {
@@ -132,6 +133,7 @@ pub struct Scenario {
 }
 
 /// Mirror of [`Scenario`] as written in a file, before [`Scenario::validate`].
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ScenarioRaw {
@@ -164,6 +166,7 @@ impl TryFrom<ScenarioRaw> for Scenario {
 }
 
 /// A stuck-at sensor fault.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Stuck {

@@ -5,6 +5,7 @@ use crate::SimError;
 use serde::{Deserialize, Serialize};
 
 /// One end of an interval.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum End {
@@ -15,6 +16,7 @@ pub enum End {
 }
 
 /// One piece of a piecewise signal: `signal` on the interval from `from` to `to`.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Piece {
@@ -40,6 +42,7 @@ fn open() -> End {
 }
 
 /// A scalar signal of time.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Signal {

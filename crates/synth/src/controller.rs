@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 pub use crate::relaxation::Relaxation;
 
 /// Controller options.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerOptions {

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use tsmodel::linalg::{eigenvalues, pseudo_inverse};
 
 /// Which observer structure.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ObserverStructure {
@@ -23,6 +24,7 @@ pub enum ObserverStructure {
 }
 
 /// Which H∞ formulation of Theorem 1.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ObserverVariant {
@@ -34,6 +36,7 @@ pub enum ObserverVariant {
 }
 
 /// Observer design options.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObserverOptions {
@@ -45,6 +48,7 @@ pub struct ObserverOptions {
     /// region) imposed on every `T M_j`; `None`: no region. In files: `[centre, radius]`, or
     /// `[]` for none.
     #[serde(with = "disk_serde")]
+    #[cfg_attr(feature = "schema", schemars(schema_with = "disk_serde::schema"))]
     pub disk: Option<(f64, f64)>,
     /// Weight of γ² in the objective.
     pub weight_gamma: f64,
@@ -95,6 +99,17 @@ mod disk_serde {
             [c, r] if c.is_finite() && r.is_finite() && *r > 0.0 => Ok(Some((*c, *r))),
             _ => Err(D::Error::custom("disk must be [centre, radius] with a finite centre and a positive radius, or [] for none")),
         }
+    }
+
+    /// `[centre, radius]` or `[]`.
+    #[cfg(feature = "schema")]
+    pub fn schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "description": "[centre, radius] of the disk pole region (a negative centre, a positive radius), or [] for none",
+            "type": "array",
+            "items": { "type": "number" },
+            "maxItems": 2
+        })
     }
 }
 

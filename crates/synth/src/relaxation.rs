@@ -177,6 +177,22 @@ impl Serialize for Relaxation {
     }
 }
 
+/// In a file: `"all-pairs"`, `"tuan"`, `"kim-lee"`, `"liu-zhang"`, `"polya:D"` or
+/// `"subdivision:L"`.
+#[cfg(feature = "schema")]
+impl schemars::JsonSchema for Relaxation {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Relaxation".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "description": "Rule-pair conditions of the double sum: all-pairs, tuan, kim-lee, liu-zhang, polya:D (Pólya of degree D) or subdivision:L (2^L simplex pieces)",
+            "type": "string",
+            "pattern": "^(all-pairs|tuan|kim-lee|liu-zhang|polya:[0-9]+|subdivision:[0-9]+)$"
+        })
+    }
+}
+
 impl<'de> Deserialize<'de> for Relaxation {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let s = String::deserialize(d)?;

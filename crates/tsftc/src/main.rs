@@ -44,10 +44,14 @@ enum Command {
     },
     /// List the embedded cases, or write one out as a starting point.
     Cases {
-        /// Write this embedded case as TOML.
-        #[arg(long)]
+        /// Write this embedded case as TOML (and the case format's JSON Schema beside it, for
+        /// TOML editors, when none is there).
+        #[arg(long, conflicts_with = "schema")]
         write: Option<String>,
-        /// Where to write it (default ./NAME.toml).
+        /// Print the JSON Schema of the case format (with --to: write it there).
+        #[arg(long)]
+        schema: bool,
+        /// Where to write (default ./NAME.toml); an existing file is never overwritten.
         #[arg(long)]
         to: Option<PathBuf>,
     },
@@ -418,7 +422,18 @@ fn synth(cmd: SynthCommand) -> Result<(), Error> {
     }
 }
 
-fn cases(write: Option<String>, to: Option<PathBuf>) -> Result<(), Error> {
+fn cases(write: Option<String>, schema: bool, to: Option<PathBuf>) -> Result<(), Error> {
+    if schema {
+        let text = case::schema::schema_text();
+        match to {
+            Some(path) => {
+                output::write_new_file(&path, &text)?;
+                println!("wrote {}", path.display());
+            }
+            None => print!("{text}"),
+        }
+        return Ok(());
+    }
     let Some(name) = write else {
         for (name, text) in case::embedded() {
             let c = case::Case::parse(name, text)?;
@@ -438,6 +453,20 @@ fn cases(write: Option<String>, to: Option<PathBuf>) -> Result<(), Error> {
     let text = case::written::with_every_section(&format!("embedded case '{name}'"), text)?;
     output::write_new_file(&path, &text)?;
     println!("wrote {}", path.display());
+    // the schema its `#:schema` line names, beside it, unless a file of that name is there
+    let schema = path
+        .parent()
+        .unwrap_or_else(|| std::path::Path::new("."))
+        .join(case::schema::SCHEMA_FILE);
+    if schema.exists() {
+        println!("left {} as it is", schema.display());
+    } else {
+        output::write_new_file(&schema, &case::schema::schema_text())?;
+        println!(
+            "wrote {} (TOML editors check the case against it)",
+            schema.display()
+        );
+    }
     Ok(())
 }
 
@@ -632,7 +661,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 Ok(())
             }
         }
-        Command::Cases { write, to } => cases(write, to),
+        Command::Cases { write, schema, to } => cases(write, schema, to),
         Command::Simulate {
             case,
             out,

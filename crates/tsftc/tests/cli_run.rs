@@ -185,6 +185,20 @@ fn cases_lists_and_writes_embedded_cases() {
     assert!(o.status.success());
     let written = std::fs::read_to_string(dir.path().join("vehicle-redundant.toml")).unwrap();
     assert!(written.contains("redundant-gyro1"));
+    // a TOML editor finds the case format's schema beside it, by the file's first line
+    assert!(written.starts_with("#:schema ./tsftc-case.schema.json\n"), "{written}");
+    let schema = std::fs::read_to_string(dir.path().join("tsftc-case.schema.json")).unwrap();
+    let printed = tsftc(&["cases", "--schema"], dir.path());
+    assert_eq!(String::from_utf8_lossy(&printed.stdout), schema);
+    assert!(schema.contains("\"additionalProperties\": false"));
+    // a second case beside it leaves the schema file (maybe the user's) as it is
+    std::fs::write(dir.path().join("tsftc-case.schema.json"), "mine").unwrap();
+    let o = tsftc(&["cases", "--write", "vehicle-afs"], dir.path());
+    assert!(o.status.success());
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("tsftc-case.schema.json")).unwrap(),
+        "mine"
+    );
     // every section a run uses is written out, with the values in force
     for section in [
         "[scenario]",
@@ -222,6 +236,9 @@ fn cases_lists_and_writes_embedded_cases() {
             .code(),
         Some(2)
     );
+    // the refusal says how to write elsewhere
+    let o = tsftc(&["cases", "--write", "vehicle-redundant"], dir.path());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--to PATH"));
 }
 
 #[test]

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 /// One membership function of a scalar premise `x`. A closed set, so an enum.
 /// Deserialisation runs [`Membership::validate`].
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", try_from = "MembershipRaw")]
 pub enum Membership {
@@ -50,6 +51,7 @@ pub enum Membership {
 }
 
 /// Mirror of [`Membership`] as written in a file, before [`Membership::validate`].
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 enum MembershipRaw {

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 pub const G: f64 = 9.81;
 
 /// Vehicle parameters (paper Table 1).
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VehicleParams {
@@ -89,6 +90,7 @@ impl VehicleParams {
 }
 
 /// Magic-formula shape (METHOD.md §7): `F = D sin(C atan(B(1−E)α + E atan(Bα)))`.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TyreParams {
@@ -138,6 +140,7 @@ impl TyreParams {
 pub const MAX_FIT_SAMPLES: usize = 10_000;
 
 /// T–S fit settings (METHOD.md §7).
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FitParams {
@@ -209,6 +212,7 @@ impl FitParams {
 /// with the premise `|α_f| μ_ref / μ` — friction moves the operating point along the rules,
 /// which the observer's and controller's all-pairs / relaxed conditions already cover for any
 /// membership; it shrinks the validity domain to `|α| ≤ slip_max μ_min / μ_ref`.
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OperatingRange {

@@ -55,6 +55,7 @@ pub fn speed_corners(u_min: f64, u_max: f64) -> Vec<[f64; 2]> {
 }
 
 /// Which yaw-rate sensors the vehicle carries and which of them can fail (METHOD.md §7).
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Sensors {

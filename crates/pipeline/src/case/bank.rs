@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 /// `[bank]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct BankSection {
     /// The sensor cluster; only `"esc-cluster"` (gyro 1, gyro 2, accelerometer a_y / U_0).

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use vehicle::{TyreParams, VehicleParams};
 
 /// A sampled scalar.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "dist", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Dist {
     /// Always `value`.
@@ -112,7 +112,7 @@ impl Dist {
 }
 
 /// Fault kinds a run may draw.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum FaultKind {
     /// Eq. (41) as in the case's scenario.
@@ -132,7 +132,7 @@ pub enum FaultKind {
 }
 
 /// `[campaign]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CampaignSection {
     /// Runs when `--runs` is not given.
@@ -205,7 +205,7 @@ pub struct CampaignSection {
 /// u = 0 is judged on β and r only (it has no estimate, no input, and is not asked to follow the
 /// controlled car). A limit that cannot fail for a design — `max_dev_r` of FTC when the law is
 /// exactly decoupled from the faults (METHOD.md §3) — is reported as void, not as passed on merit.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PassCriteria {
     /// max |β| (rad): the sideslip limit.

@@ -5,6 +5,7 @@
 
 pub mod bank;
 pub mod campaign;
+pub mod schema;
 pub mod simulation;
 pub mod ts;
 pub mod written;
@@ -15,7 +16,7 @@ use std::path::Path;
 use vehicle::{FitParams, Sensors, TyreParams, VehicleParams};
 
 /// `[model]`: how the vehicle becomes a T–S plant.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelSection {
     /// Which gyros can fail.
@@ -38,7 +39,7 @@ impl Default for ModelSection {
 }
 
 /// `[certificate]`: the closed-loop check.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CertificateSection {
     /// Strict-LMI margin of the certificate.
@@ -56,7 +57,7 @@ impl Default for CertificateSection {
 /// paper's minimal gain at a fixed decay rate. `r_ref = k_ref(U) δ_d` is the steady-state yaw
 /// rate of the small-slip rule at each speed corner; the inputs are normalised by their
 /// nominal amplitudes, so γ compares the response to the input "at its nominal size".
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PerformanceSection {
     /// w_r, weight of the yaw-rate tracking error (per rad/s).
@@ -154,7 +155,7 @@ impl PerformanceSection {
 }
 
 /// How the performance controller is found (METHOD.md §9).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum PerformanceMethod {
     /// Crusius–Trofino dual bounded-real LMIs (PDC gains per rule).
@@ -165,7 +166,7 @@ pub enum PerformanceMethod {
 }
 
 /// A whole case.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Case {
     /// Short name; the default output directory is `./tsftc-out/<name>/`.

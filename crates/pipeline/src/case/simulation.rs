@@ -7,7 +7,7 @@ use sim::signal::{End, Piece, Signal};
 use vehicle::Sensors;
 
 /// `[simulation]`: which plant and integrator.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimulationSection {
     /// "nonlinear" (the single-track model with magic-formula tyres) or "ts" (the T–S model).
@@ -36,7 +36,7 @@ impl Default for SimulationSection {
 }
 
 /// Plant choice.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlantChoice {
     /// Nonlinear vehicle.
@@ -46,7 +46,7 @@ pub enum PlantChoice {
 }
 
 /// Integrator choice.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum IntegratorChoice {
     /// Fixed-step RK4 at the scenario step.

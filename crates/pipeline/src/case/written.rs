@@ -1,5 +1,5 @@
 //! `tsftc cases --write`: a case file with every section a run uses written out — the case's own
-//! text (with its comments) and, for each of `[scenario]`, `[simulation]` and `[campaign]` it
+//! text (with its comments, the `#:schema` line naming the schema beside it) and, for each of `[scenario]`, `[simulation]` and `[campaign]` it
 //! leaves out, that section with the values in force, so a user sees what will run. Parsing the
 //! written text gives the same case (tested).
 
@@ -72,6 +72,14 @@ fn campaign_text(case: &Case) -> Result<String, Error> {
 /// written as TOML.
 pub fn with_every_section(origin: &str, text: &str) -> Result<String, Error> {
     let case = Case::parse(origin, text)?;
+    // the schema directive for the file beside its schema (an embedded case names the copy in
+    // the repository's docs/)
+    let body = match text.split_once('\n') {
+        Some((first, rest)) if first.starts_with("#:schema") => rest,
+        _ => text,
+    };
+    let text = format!("{}\n{body}", super::schema::directive());
+    let text = text.as_str();
     if case.ts.is_some() {
         // a [ts] case carries its scenario and campaign itself; the vehicle's defaults do
         // not apply to it

@@ -4,7 +4,7 @@
 use super::*;
 
 /// `C` as written (METHOD.md §3d): one map for every rule, or one per rule.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum OutputMaps {
     /// `y = C x + D_f f`.

@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use tsmodel::{Membership, RuleBase, TsModel};
 
 /// A named signal with its unit (states, inputs, disturbances, sensors).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Named {
     /// Name in reports and trace columns.
@@ -55,7 +55,7 @@ impl Named {
 
 /// The premise ξ of the memberships: a state, or its absolute value (a symmetric model such
 /// as a pendulum's), valid on `domain`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PremiseSpec {
     /// Name in reports.
@@ -171,7 +171,7 @@ impl tsmodel::PremiseMap for StatePremise {
 }
 
 /// `[ts.campaign]`: Monte Carlo runs of the fixed design on perturbed T–S plants.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TsCampaign {
     /// Runs (`tsftc run` includes the campaign when the section is present).
@@ -201,7 +201,7 @@ impl Default for TsCampaign {
 }
 
 /// The `[ts]` section as written.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TsSection {
     /// Where the matrices come from, for the report.
@@ -282,7 +282,7 @@ pub struct TsSection {
 /// `[ts.equations]`: `ẋ_i = dx[i]` written in the names of the states, inputs, disturbances
 /// and parameters (exmex, the engine of the scenario's formulas: the same functions, constants
 /// and operators).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TsEquations {
     /// Named constants (`g = 9.8`).
@@ -296,7 +296,7 @@ pub struct TsEquations {
 /// `z_k = φ_k(x)` (one, or up to six) on a box of the states (METHOD.md §11). Every formula may
 /// use the parameters of `[ts.equations]`, which the section requires: the construction is
 /// checked against them.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TsSector {
     /// The premise: `{ name, expr }`, an expression of the states (one premise: 2 rules).
@@ -341,7 +341,7 @@ impl TsSector {
 }
 
 /// The premise of `[ts.sector]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SectorPremise {
     /// Its name (used in `A(z)` and `B(z)`).
@@ -381,7 +381,7 @@ pub struct SectorSummary {
 /// `[ts.linearization]`: one operating point per membership (a state vector, in deviation from
 /// the equilibrium, with `u = 0`), each at its membership's peak; the rule there is the
 /// equations' linearisation through the point (METHOD.md §11b; Teixeira & Żak 1999).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TsLinearization {
     /// `x_k`, one per membership, in the order of `memberships`.
