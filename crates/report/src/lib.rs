@@ -6,6 +6,7 @@
 pub mod document;
 mod figure;
 mod output;
+mod schema_doc;
 
 pub use document::{matrix_text, Block, Document, Section, Verdict};
 pub use figure::{
@@ -15,3 +16,4 @@ pub use output::{
     check_ownership, prepare_dir, replace_dir_atomically, write_atomic, Overwrite, ReportError,
     MARKER,
 };
+pub use schema_doc::schema_reference;

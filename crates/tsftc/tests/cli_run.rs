@@ -186,7 +186,10 @@ fn cases_lists_and_writes_embedded_cases() {
     let written = std::fs::read_to_string(dir.path().join("vehicle-redundant.toml")).unwrap();
     assert!(written.contains("redundant-gyro1"));
     // a TOML editor finds the case format's schema beside it, by the file's first line
-    assert!(written.starts_with("#:schema ./tsftc-case.schema.json\n"), "{written}");
+    assert!(
+        written.starts_with("#:schema ./tsftc-case.schema.json\n"),
+        "{written}"
+    );
     let schema = std::fs::read_to_string(dir.path().join("tsftc-case.schema.json")).unwrap();
     let printed = tsftc(&["cases", "--schema"], dir.path());
     assert_eq!(String::from_utf8_lossy(&printed.stdout), schema);
