@@ -230,6 +230,8 @@ pub struct Summary {
     pub ftc_fault_invariance: [f64; 2],
     /// Runs with a physics flag, in words.
     pub flagged: BTreeMap<String, Vec<String>>,
+    /// Per run, the campaign's pass criteria it fails on the nominal scenario.
+    pub failed_criteria: BTreeMap<String, Vec<String>>,
     /// The report's headline: `{green, text, notes}`.
     pub headline: crate::report::Headline,
     /// For an injection-observer case: the paper structure on the same truth.
@@ -295,6 +297,7 @@ pub fn summary(case: &Case, p: &Pipeline) -> Summary {
         simulations: p.sim.runs.clone(),
         ftc_fault_invariance: p.sim.ftc_fault_invariance,
         flagged: crate::simulate::flagged(&p.sim),
+        failed_criteria: p.sim.failed_criteria.clone(),
         headline: crate::report::headline(
             case,
             &p.designed,

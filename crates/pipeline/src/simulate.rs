@@ -80,6 +80,9 @@ pub struct SimOutcome {
     pub plant: String,
     /// How: the integrator, or the sampled loop's rate.
     pub integration: String,
+    /// Per run, the campaign's criteria (the plant's pass limits) it fails on the nominal
+    /// scenario, in words; empty when it passes them all.
+    pub failed_criteria: BTreeMap<String, Vec<String>>,
 }
 
 /// The five nominal runs of a designed case.
@@ -137,6 +140,33 @@ pub fn simulate(case: &Case, designed: &Designed) -> Result<SimOutcome, Error> {
                 .collect()
         })
         .unwrap_or_default();
+    let criteria = designed.plant.criteria(case);
+    let failed_criteria = traces
+        .iter()
+        .filter_map(|(name, trace)| {
+            let run = LoopRun::from_name(name)?;
+            let m = designed
+                .plant
+                .campaign_metrics(case, trace, Some(&reference));
+            let failed: Vec<String> = criteria
+                .iter()
+                .filter(|c| run.judged(c.needs))
+                .filter_map(|c| {
+                    let v = m.get(&c.metric).copied().unwrap_or(f64::NAN);
+                    (!c.holds(v)).then(|| {
+                        format!(
+                            "{} = {v:.4} {} > {} ({})",
+                            c.metric,
+                            c.unit,
+                            c.limit.unwrap_or(f64::NAN),
+                            c.key
+                        )
+                    })
+                })
+                .collect();
+            Some((name.clone(), failed))
+        })
+        .collect();
     let diagnosis = designed.design.bank.as_ref().map(|bank| {
         let with = law::bank::diagnose(bank, &draw, true, &traces[0].1, &signals);
         let free = law::bank::diagnose(bank, &draw, false, &traces[1].1, &signals);
@@ -159,6 +189,7 @@ pub fn simulate(case: &Case, designed: &Designed) -> Result<SimOutcome, Error> {
         plant: designed.plant.simulated(case),
         integration,
         signals,
+        failed_criteria,
     })
 }
 
@@ -215,6 +246,8 @@ pub struct MetricsFile<'a> {
     /// A `[bank]` case: the bank's diagnosis of the nominal scenario (issue 14).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub diagnosis: Option<&'a serde_json::Value>,
+    /// Per run, the campaign's pass criteria it fails on this scenario.
+    pub failed_criteria: &'a BTreeMap<String, Vec<String>>,
 }
 
 /// The metrics.json record of a simulation outcome.
@@ -229,6 +262,7 @@ pub fn metrics_file<'a>(case: &'a Case, outcome: &'a SimOutcome) -> MetricsFile<
         design_for_another_plant: outcome.design_mismatch.as_deref(),
         inside_budget: &outcome.inside_budget,
         diagnosis: outcome.diagnosis.as_ref(),
+        failed_criteria: &outcome.failed_criteria,
     }
 }
 

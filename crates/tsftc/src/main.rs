@@ -26,11 +26,10 @@ use std::path::PathBuf;
 struct Cli {
     #[command(subcommand)]
     command: Command,
-    /// Allow --out to replace or write into an existing directory that tsftc did not write
-    /// (never a regular file).
-    #[arg(long, global = true)]
-    force: bool,
 }
+
+/// The doc of every `--force`: only commands that write an output directory take it.
+const FORCE_DOC: &str = "Allow --out to replace or write into an existing directory that tsftc did not write (never a regular file)";
 
 #[derive(Subcommand)]
 enum Command {
@@ -41,6 +40,8 @@ enum Command {
         /// Output directory (default ./tsftc-out/<case-name>/); replaced atomically.
         #[arg(long)]
         out: Option<PathBuf>,
+        #[arg(long, help = FORCE_DOC)]
+        force: bool,
     },
     /// List the embedded cases, or write one out as a starting point.
     Cases {
@@ -70,6 +71,8 @@ enum Command {
         /// Output directory (default ./tsftc-out/<case-name>/); files go directly into it.
         #[arg(long)]
         out: Option<PathBuf>,
+        #[arg(long, help = FORCE_DOC)]
+        force: bool,
         /// Print fit.json on stdout instead of the readable summary.
         #[arg(long)]
         json: bool,
@@ -81,6 +84,8 @@ enum Command {
         /// Output directory (default ./tsftc-out/<case-name>/); files go directly into it.
         #[arg(long)]
         out: Option<PathBuf>,
+        #[arg(long, help = FORCE_DOC)]
+        force: bool,
         /// Print design.json on stdout instead of the readable summary.
         #[arg(long)]
         json: bool,
@@ -95,6 +100,8 @@ enum Command {
         /// Output directory (default ./tsftc-out/<case-name>/); files go directly into it.
         #[arg(long)]
         out: Option<PathBuf>,
+        #[arg(long, help = FORCE_DOC)]
+        force: bool,
         /// Print metrics.json on stdout.
         #[arg(long)]
         json: bool,
@@ -129,6 +136,8 @@ enum Command {
         /// Output directory (default ./tsftc-out/<case-name>/campaign/).
         #[arg(long)]
         out: Option<PathBuf>,
+        #[arg(long, help = FORCE_DOC)]
+        force: bool,
         #[command(subcommand)]
         action: Option<CampaignAction>,
     },
@@ -175,10 +184,13 @@ struct SweepArgs {
     /// Output directory (default ./tsftc-out/sweep-<template name>/).
     #[arg(long)]
     out: Option<PathBuf>,
+    #[arg(long, help = FORCE_DOC)]
+    force: bool,
 }
 
 /// `tsftc sweep`: everything is checked before the first solve, so bad input costs nothing.
-fn sweep(args: SweepArgs, overwrite: report::Overwrite) -> Result<(), Error> {
+fn sweep(args: SweepArgs) -> Result<(), Error> {
+    let overwrite = overwrite(args.force);
     use pipeline::matrices::sweep;
     let params = args
         .params
@@ -228,6 +240,8 @@ enum CampaignAction {
         /// Output directory (default: the first input directory).
         #[arg(long)]
         out: Option<PathBuf>,
+        #[arg(long, help = FORCE_DOC)]
+        force: bool,
     },
 }
 
@@ -470,12 +484,16 @@ fn cases(write: Option<String>, schema: bool, to: Option<PathBuf>) -> Result<(),
     Ok(())
 }
 
-fn run(cli: Cli) -> Result<(), Error> {
-    let overwrite = if cli.force {
+/// `--force` as the output layer's permission.
+fn overwrite(force: bool) -> report::Overwrite {
+    if force {
         report::Overwrite::Force
     } else {
         report::Overwrite::OwnOnly
-    };
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Command::Analyze { model, json } => {
             let model = model_file::ModelFile::read(&model)?;
@@ -487,7 +505,13 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             Ok(())
         }
-        Command::Fit { case, out, json } => {
+        Command::Fit {
+            case,
+            out,
+            force,
+            json,
+        } => {
+            let overwrite = overwrite(force);
             let case = load_case(case.as_deref())?;
             let outcome = pipeline::plant::vehicle::fit::run_fit(&case)?;
             let dir = output::out_dir(out, &case.name, overwrite)?;
@@ -503,8 +527,10 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Design {
             case: arg,
             out,
+            force,
             json,
         } => {
+            let overwrite = overwrite(force);
             let case = load_case(arg.as_deref())?;
             let designed =
                 law::design_case(&case).map_err(|e| naming_case_file(arg.as_deref(), e))?;
@@ -546,7 +572,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
         }
         Command::Synth(cmd) => synth(cmd),
-        Command::Sweep(args) => sweep(args, overwrite),
+        Command::Sweep(args) => sweep(args),
         Command::Bench {
             json,
             campaign_runs,
@@ -560,9 +586,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
         Command::Campaign {
-            action: Some(CampaignAction::Merge { inputs, out }),
+            action: Some(CampaignAction::Merge { inputs, out, force }),
             ..
         } => {
+            let overwrite = overwrite(force);
             let merged = campaign::merge(campaign::read_shards(&inputs)?)?;
             let dir = out
                 .or_else(|| inputs.first().filter(|p| p.is_dir()).cloned())
@@ -584,8 +611,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             threads,
             shard,
             out,
+            force,
             action: None,
         } => {
+            let overwrite = overwrite(force);
             let case = load_case(arg.as_deref())?;
             let shard_km = shard
                 .as_deref()
@@ -634,7 +663,12 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             Ok(())
         }
-        Command::Run { case: arg, out } => {
+        Command::Run {
+            case: arg,
+            out,
+            force,
+        } => {
+            let overwrite = overwrite(force);
             let case = load_case(arg.as_deref())?;
             let target = out.unwrap_or_else(|| std::path::Path::new("tsftc-out").join(&case.name));
             // refuse a target that is not tsftc's before any work
@@ -649,16 +683,30 @@ fn run(cli: Cli) -> Result<(), Error> {
                 t0.elapsed().as_secs_f64(),
             );
             print_verdict(&r);
-            if r.summary.headline.green {
-                Ok(())
-            } else if !r.pipeline.designed.design.certificate.verified {
-                Err(Error::Failed(format!(
+            if !r.pipeline.designed.design.certificate.verified {
+                return Err(Error::Failed(format!(
                     "the FTC closed loop of '{}' is NOT verified (report written to {})",
                     case.name,
                     target.display()
-                )))
-            } else {
+                )));
+            }
+            // the FTC runs of the nominal scenario judged by the case's own pass criteria
+            let failed: Vec<String> = ["ftc_faults", "ftc_faultfree"]
+                .iter()
+                .filter_map(|run| {
+                    let f = r.summary.failed_criteria.get(*run)?;
+                    (!f.is_empty()).then(|| format!("{run}: {}", f.join(", ")))
+                })
+                .collect();
+            if failed.is_empty() {
                 Ok(())
+            } else {
+                Err(Error::Failed(format!(
+                    "the FTC runs of '{}' fail the case's pass criteria on its own scenario — {} (report written to {})",
+                    case.name,
+                    failed.join("; "),
+                    target.display()
+                )))
             }
         }
         Command::Cases { write, schema, to } => cases(write, schema, to),
@@ -669,8 +717,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             replay: Some(index),
             seed,
             design,
+            force,
             ..
         } => {
+            let overwrite = overwrite(force);
             if let Some(path) = design {
                 return Err(Error::Input(format!(
                     "--replay re-designs from the case, as the campaign did; --design {} is not used with it",
@@ -707,8 +757,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             json,
             replay: None,
             plant_differs,
+            force,
             ..
         } => {
+            let overwrite = overwrite(force);
             let case = load_case(case.as_deref())?;
             let (designed, mismatch) = match design {
                 Some(path) => {

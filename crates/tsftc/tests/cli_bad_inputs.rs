@@ -167,3 +167,48 @@ fn a_design_whose_observer_does_not_fit_its_plant_is_refused_naming_the_matrix()
         );
     }
 }
+
+/// `--force` belongs to the commands that write an output directory (issue 36 item 11): the
+/// others refuse it as an unknown argument (exit 2) instead of listing and ignoring it.
+#[test]
+fn force_is_an_option_only_of_the_commands_that_write_a_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    for args in [
+        vec!["verify", "d.json", "--force"],
+        vec!["analyze", "m.json", "--force"],
+        vec!["bench", "--force"],
+        vec!["cases", "--force"],
+        vec!["synth", "controller", "m.json", "--force"],
+    ] {
+        let (code, err) = tsftc(&args, dir.path());
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(err.contains("--force"), "{args:?}: {err}");
+    }
+    for sub in ["run", "fit", "design", "simulate", "campaign", "sweep"] {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_tsftc"))
+            .args([sub, "--help"])
+            .output()
+            .unwrap();
+        assert!(
+            String::from_utf8_lossy(&o.stdout).contains("--force"),
+            "{sub}"
+        );
+    }
+}
+
+/// A bare number where a campaign distribution belongs says what to write instead.
+#[test]
+fn a_number_for_a_distribution_shows_the_table_that_fixes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("c.toml"),
+        "name = \"c\"\n[campaign]\nmass = 1800.0\n",
+    )
+    .unwrap();
+    let (code, err) = tsftc(&["campaign", "c.toml", "--runs", "1"], dir.path());
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("c.toml") && err.contains(r#"{ dist = "fixed", value = 1800.0 }"#),
+        "{err}"
+    );
+}

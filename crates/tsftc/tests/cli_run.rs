@@ -344,9 +344,24 @@ fn the_headline_is_not_green_while_a_shown_run_spins() {
         "name = \"heavy\"\n[vehicle]\nmass = 1800.0\nspeed = 25.0\n",
     )
     .unwrap();
+    // the report is written, and the run exits 1: its FTC runs fail the case's own criteria
     let o = tsftc(&["run", "heavy.toml", "--out", "heavy"], dir.path());
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("fail the case's pass criteria") && err.contains("ftc_faults: max_beta"),
+        "{err}"
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("VERDICT (red)") && stdout.contains("controller: K = "),
+        "{stdout}"
+    );
     let s = summary(&dir.path().join("heavy"));
+    assert!(!s["failed_criteria"]["ftc_faults"]
+        .as_array()
+        .unwrap()
+        .is_empty());
     assert_eq!(s["certificate"]["verified"], true);
     assert_eq!(s["headline"]["green"], false, "{}", s["headline"]);
     let text = s["headline"]["text"].as_str().unwrap();

@@ -11,8 +11,9 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use vehicle::{TyreParams, VehicleParams};
 
-/// A sampled scalar.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+/// A sampled scalar. In a file a table, `{ dist = "uniform", low = 1400.0, high = 1650.0 }`; a
+/// bare number is refused saying so (with the table that fixes it at that number).
+#[derive(Clone, Debug, PartialEq, Serialize, schemars::JsonSchema)]
 #[serde(tag = "dist", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Dist {
     /// Always `value`.
@@ -43,6 +44,77 @@ pub enum Dist {
         /// The values.
         options: Vec<f64>,
     },
+}
+
+/// [`Dist`] as a file's table holds it (the derived, tagged reading).
+#[derive(Deserialize)]
+#[serde(tag = "dist", rename_all = "snake_case", deny_unknown_fields)]
+enum DistTable {
+    Fixed {
+        value: f64,
+    },
+    Uniform {
+        low: f64,
+        high: f64,
+    },
+    Normal {
+        mean: f64,
+        std: f64,
+        low: Option<f64>,
+        high: Option<f64>,
+    },
+    Choice {
+        options: Vec<f64>,
+    },
+}
+
+impl From<DistTable> for Dist {
+    fn from(t: DistTable) -> Self {
+        match t {
+            DistTable::Fixed { value } => Dist::Fixed { value },
+            DistTable::Uniform { low, high } => Dist::Uniform { low, high },
+            DistTable::Normal {
+                mean,
+                std,
+                low,
+                high,
+            } => Dist::Normal {
+                mean,
+                std,
+                low,
+                high,
+            },
+            DistTable::Choice { options } => Dist::Choice { options },
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Dist {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Table;
+        impl<'de> serde::de::Visitor<'de> for Table {
+            type Value = Dist;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a distribution table, e.g. { dist = \"fixed\", value = 1500.0 } or { dist = \"uniform\", low = 1400.0, high = 1650.0 }")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<Dist, A::Error> {
+                DistTable::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(Dist::from)
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Dist, E> {
+                Err(E::custom(format!(
+                    "a distribution is a table, not a bare number: write {{ dist = \"fixed\", value = {v:?} }} to fix it at {v}, or {{ dist = \"uniform\", low = …, high = … }}"
+                )))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Dist, E> {
+                self.visit_f64(v as f64)
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Dist, E> {
+                self.visit_f64(v as f64)
+            }
+        }
+        d.deserialize_any(Table)
+    }
 }
 
 impl Dist {

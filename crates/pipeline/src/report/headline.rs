@@ -152,11 +152,13 @@ pub fn headline(
     if !verified && !problems.is_empty() {
         text += &format!(" Besides: {}.", problems.join("; "));
     }
-    if !comparison.is_empty() {
+    if !comparison.is_empty() && problems.is_empty() {
         text += &format!(
             " For comparison, without FTC: {} — what the fault-tolerant law prevents.",
             comparison.join("; ")
         );
+    } else if !comparison.is_empty() {
+        text += &format!(" Without FTC as well: {}.", comparison.join("; "));
     }
     Headline { green, text, notes }
 }
