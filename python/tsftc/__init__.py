@@ -16,7 +16,7 @@ vertices of ``tsftc fit``, two gyros, a fault on each), then the certificate::
          np.array([[-0.6237, -0.9963], [0.7350, -0.4828]])]
     B = [np.array([[5.6540], [73.5020]]), np.array([[0.2700], [3.5097]])]
     C, Bd, Df = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[0.0], [1 / 3]]), np.eye(2)
-    obs = tsftc.synth_observer(A, B, C, Bd, Df)           # γ ≈ 1.98
+    obs = tsftc.synth_observer(A, B, C, Bd, Df)           # γ ≈ 2.06
     ctl = tsftc.synth_controller(A, B, C, decay=0.5)       # K ≈ −0.0025 per gyro
     cert = tsftc.certify(A=A, B=B, C=C, Bd=Bd, Df=Df, observer=obs, controller=ctl)
     print(cert["verified"], cert["eta"])
@@ -286,8 +286,8 @@ def campaign(
     threads: int = 0,
 ) -> Dict[str, Any]:
     """A Monte Carlo campaign as ``tsftc campaign``: ``{"summary": …, "campaign": …}`` with
-    the summary.json and campaign.json dicts (``threads=0``: all cores). A ``[ts]`` case runs
-    its ``[ts.campaign]`` (summary: case, runs, seed, pass rates, seconds); a metric that is not
-    finite (a diverged run's final ratio) is the string ``"inf"``, as in the files."""
+    the summary.json and campaign.json dicts (``threads=0``: all cores), the same keys for every
+    case (a ``[ts]`` case runs its ``[ts.campaign]``); a metric that is not finite (a diverged
+    run's final ratio) is the string ``"inf"``, as in the files."""
     return json.loads(_tsftc.campaign(str(case), runs, seed, int(threads)))
 

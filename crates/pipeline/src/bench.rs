@@ -117,11 +117,24 @@ impl BenchReport {
     /// The readable one-line summary.
     pub fn line(&self) -> String {
         let r = self;
-        format!(
-            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation RK4 1 kHz {:.4} s ({} rhs), DP45 rtol 1e-6 {:.4} s ({} rhs); floor of 80 000 rhs {:.4} s | campaign of {} runs: {:.2} s per 1000 runs ({:.0} runs/s, {} threads; {:.0} rhs per run, {:.0} % in held noise; {:.0} runs/s if every rhs cost the floor's) | vehicle-afs ({} plant vertices): observer {:.4} s ({} LMIs), controller {:.4} s ({} solves of {} LMIs), certificates {:.4} s ({} vertices per law), design {:.4} s, budget {:.2} s",
-            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.simulate_20s_dp45_s, r.simulate_20s_dp45_rhs, r.rhs_floor_80000_s, r.campaign_runs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads, r.campaign_rhs_per_run, 100.0 * r.campaign_noise_rhs_share, r.campaign_floor_runs_per_s,
+        let head = format!(
+            "fit {:.3} s | observer build {:.4} s, solve {:.4} s | controller {:.4} s | certificate {:.4} s | 20 s simulation RK4 1 kHz {:.4} s ({} rhs), DP45 rtol 1e-6 {:.4} s ({} rhs); floor of 80 000 rhs {:.4} s",
+            r.fit_s, r.observer_build_s, r.observer_solve_s, r.controller_s, r.certificate_s, r.simulate_20s_s, r.simulate_20s_rhs, r.simulate_20s_dp45_s, r.simulate_20s_dp45_rhs, r.rhs_floor_80000_s,
+        );
+        // no campaign ran (--campaign-runs 0): its per-run figures are not numbers
+        let campaign = if r.campaign_runs == 0 {
+            "campaign skipped".to_string()
+        } else {
+            format!(
+                "campaign of {} runs: {:.2} s per 1000 runs ({:.0} runs/s, {} threads; {:.0} rhs per run, {:.0} % in held noise; {:.0} runs/s if every rhs cost the floor's)",
+                r.campaign_runs, r.campaign_1000_s, r.campaign_runs_per_s, r.threads, r.campaign_rhs_per_run, 100.0 * r.campaign_noise_rhs_share, r.campaign_floor_runs_per_s,
+            )
+        };
+        let range = format!(
+            "vehicle-afs ({} plant vertices): observer {:.4} s ({} LMIs), controller {:.4} s ({} solves of {} LMIs), certificates {:.4} s ({} vertices per law), design {:.4} s, budget {:.2} s",
             r.range_design.plant_vertices, r.range_design.observer_s, r.range_design.observer_lmis, r.range_design.controller_s, r.range_design.controller_solves, r.range_design.controller_lmis, r.range_design.certificate_s, r.range_design.certificate_lmis, r.range_design.design_s, r.range_design.budget_s
-        )
+        );
+        format!("{head} | {campaign} | {range}")
     }
 }
 

@@ -254,5 +254,14 @@ pub fn write_new_file(path: &Path, text: &str) -> Result<(), Error> {
             path.display()
         )));
     }
+    // a missing directory is the user's input, named as such (not a temporary file's error)
+    let parent = path.parent().filter(|d| !d.as_os_str().is_empty());
+    if let Some(dir) = parent.filter(|d| !d.is_dir()) {
+        return Err(Error::Input(format!(
+            "{}: the directory {} does not exist (create it first)",
+            path.display(),
+            dir.display()
+        )));
+    }
     write(path, text.as_bytes())
 }

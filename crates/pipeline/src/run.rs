@@ -240,7 +240,9 @@ pub struct Summary {
     pub campaign: Option<serde_json::Value>,
     /// Pass rates of the campaign per loop.
     pub pass_rate: Option<serde_json::Value>,
-    /// The certified budget with its units (METHOD.md §8b), when the design has one.
+    /// The certified budget with its units (METHOD.md §8b), when the design has one that
+    /// covers the loop that runs (null for a `[bank]` case: the bank's loop is not the one the
+    /// budget certifies).
     pub certified_budget: Option<serde_json::Value>,
     /// For each FTC run: inside the certified budget (empty without one that covers it).
     pub inside_budget: BTreeMap<String, bool>,
@@ -317,7 +319,9 @@ pub fn summary(case: &Case, p: &Pipeline) -> Summary {
                     .collect(),
             )
         }),
-        certified_budget: d.certified_budget.as_ref().map(|b| {
+        // as in the campaign: null when the loop that runs (a [bank] case's bank) is not the
+        // loop the budget certifies
+        certified_budget: d.certified_budget.as_ref().filter(|_| d.bank.is_none()).map(|b| {
             serde_json::json!({
                 "steer_rad": b.steer_rad, "disturbance": b.disturbance,
                 "disturbance_unit": b.disturbance_unit, "scale_of_nominal": b.scale_of_nominal,

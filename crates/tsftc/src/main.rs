@@ -842,14 +842,14 @@ fn print_campaign(result: &campaign::ShardFile) {
                 .map_or("n/a".to_string(), |x| format!("{:.1} %", 100.0 * x))
         };
         println!(
-            "diagnosis: isolation {} (faults ≥ {}; gyros {}), false isolation {} of fault-free runs, median isolation delay {} s (bias ≥ {})",
+            "diagnosis: isolation {} (faults ≥ {}; gyros {}), false isolation {} of fault-free runs, median isolation delay {} (bias ≥ {})",
             pct(&d["isolation_rate"]),
             d["criterion_size"],
             pct(&d["isolation_rate_gyro"]),
             pct(&d["false_isolation_rate"]),
             d["median_isolation_delay_s"]
                 .as_f64()
-                .map_or("n/a".to_string(), |x| format!("{x:.3}")),
+                .map_or("n/a (no fault isolated)".to_string(), |x| format!("{x:.3} s")),
             d["criterion_size"]
         );
     }
@@ -914,7 +914,21 @@ fn print_verdict(r: &run::RunReport) {
     }
 }
 
+/// Rust ignores SIGPIPE, so a `println!` into a closed pipe (`tsftc cases --schema | head`)
+/// panics; the default action ends the process quietly, as every Unix filter does.
+#[cfg(unix)]
+fn default_sigpipe() {
+    // SAFETY: called first in main, before any thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(unix))]
+fn default_sigpipe() {}
+
 fn main() {
+    default_sigpipe();
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
         eprintln!("tsftc: error: {e}");

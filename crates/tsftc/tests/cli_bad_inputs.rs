@@ -212,3 +212,56 @@ fn a_number_for_a_distribution_shows_the_table_that_fixes_it() {
         "{err}"
     );
 }
+
+#[test]
+fn writing_into_a_missing_directory_names_the_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err) = tsftc(
+        &[
+            "cases",
+            "--write",
+            "vehicle-paper",
+            "--to",
+            "missing/mine.toml",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("the directory missing does not exist"),
+        "names the directory, not a temporary file: {err}"
+    );
+    assert!(!dir.path().join("missing").exists(), "nothing created");
+}
+
+/// `tsftc cases --schema | head -1`: the reader closes the pipe early. The process ends
+/// quietly (SIGPIPE's default action on Unix) instead of panicking in `print!`.
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_is_not_a_panic() {
+    use std::io::Read;
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tsftc"))
+        .args(["cases", "--schema"])
+        .current_dir(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    // read one byte, then close the pipe before the ~100 kB schema is written
+    let mut stdout = child.stdout.take().unwrap();
+    let mut first = [0u8; 1];
+    stdout.read_exact(&mut first).unwrap();
+    drop(stdout);
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert!(!err.contains("panicked"), "{err}");
+    assert_ne!(status.code(), Some(101), "a panic's exit code: {err}");
+}

@@ -1,5 +1,5 @@
 //! `[campaign]`: the distributions a Monte Carlo campaign samples, its fault kinds and its pass
-//! criteria (README, "tsftc campaign").
+//! criteria (docs/guide/campaigns.md, "Pass criteria").
 //!
 //! The plant's distributions default to ranges around the case's own vehicle and tyre
 //! ([`relative_defaults`]): a case for a heavier car at another speed is sampled around that car,
@@ -264,7 +264,7 @@ pub struct CampaignSection {
 }
 
 /// A run passes when every limit that applies to its law holds. What each limit means for the
-/// car, and which laws it judges (README, "tsftc campaign"):
+/// car, and which laws it judges (docs/guide/campaigns.md, "Pass criteria"):
 ///
 /// | limit | physical meaning | judged for |
 /// |---|---|---|

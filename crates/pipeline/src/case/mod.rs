@@ -299,7 +299,7 @@ impl Case {
             if text.trim_start().starts_with('{') {
                 msg = format!(
                     "{origin}: this looks like JSON (a MODEL.json or design.json?), but a case is \
-                     TOML: put your matrices and memberships in a [ts] section (README, \"Bring \
+                     TOML: put your matrices and memberships in a [ts] section (docs/guide/ts.md, \"Bring \
                      your own T–S model\"); `tsftc analyze` and `tsftc synth` take a MODEL.json"
                 );
             }

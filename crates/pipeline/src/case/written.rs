@@ -58,7 +58,7 @@ fn campaign_text(case: &Case) -> Result<String, Error> {
     }
     if let Some(pass) = pass {
         s +=
-            "\n# A run of a law passes when every limit that judges it holds (README, campaign);\n\
+            "\n# A run of a law passes when every limit that judges it holds (docs/guide/campaigns.md, pass criteria);\n\
               # max_u = u_max (rad) judges the actuator limit when given.\n[campaign.pass]\n";
         s += &ser("[campaign.pass]", &pass)?;
     }
@@ -107,7 +107,7 @@ pub fn with_every_section(origin: &str, text: &str) -> Result<String, Error> {
         None => out += &campaign_text(&case)?,
         // a [campaign] of the case's own without its pass criteria: write those in force
         Some(toml::Value::Table(c)) if !c.contains_key("pass") => {
-            out += "\n# The pass criteria in force for the campaign above (README, campaign).\n[campaign.pass]\n";
+            out += "\n# The pass criteria in force for the campaign above (docs/guide/campaigns.md).\n[campaign.pass]\n";
             out += &ser("[campaign.pass]", &case.campaign.pass)?;
         }
         Some(_) => {}
@@ -115,7 +115,7 @@ pub fn with_every_section(origin: &str, text: &str) -> Result<String, Error> {
     if !raw.contains_key("scenario") {
         out += "\n# The simulated scenario (here the paper's, METHOD.md §7): the driver's steering\n\
                 # (known_input, rad), the disturbance (kN·m) and one fault signal per column of D_f\n\
-                # (rad/s); signal kinds in the README (`tsftc simulate`).\n[scenario]\n";
+                # (rad/s); signal kinds in docs/guide/commands.md (Scenarios and signals).\n[scenario]\n";
         let toml::Value::Table(table) = toml::Value::try_from(case.scenario())
             .map_err(|e| Error::Failed(format!("writing [scenario]: {e}")))?
         else {

@@ -36,7 +36,7 @@ pub fn parse_design(origin: &std::path::Path, text: &str) -> Result<DesignFile, 
             Some(what) => Error::Input(format!(
                 "{}: this is {what}, not a design.json: `verify` re-checks a design.json written \
                  by `tsftc design` or `tsftc run` (plant, observer and gains together); to design \
-                 on your own matrices, write them into a case's [ts] section (README, \"Bring \
+                 on your own matrices, write them into a case's [ts] section (docs/guide/ts.md, \"Bring \
                  your own T–S model\") and run `tsftc design CASE.toml`",
                 origin.display()
             )),
